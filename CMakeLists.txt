@@ -1,0 +1,93 @@
+cmake_minimum_required(VERSION 3.25)
+project(orthosim VERSION 0.1.0 LANGUAGES CXX)
+
+# One library (src/orthosim/<module>/*.cpp), the CLI (apps/orthosim/*.cpp), one GoogleTest
+# executable per module (tests/<module>/*.cpp) and one Google Benchmark executable per file in
+# bench/. Sources are globbed so that a new file in a module needs no edit here.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(ORTHOSIM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(ORTHOSIM_BUILD_BENCH "Build the benchmarks" ON)
+option(ORTHOSIM_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB ${CMAKE_SOURCE_DIR}/cmake)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(TBB REQUIRED)
+find_package(fmt REQUIRED)
+find_package(Threads REQUIRED)
+find_package(OpenVDB REQUIRED)
+find_package(Open3D REQUIRED)
+find_package(GTest REQUIRED)
+
+set(ORTHOSIM_WARNINGS -Wall -Wextra -Wpedantic)
+if(ORTHOSIM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+configure_file(src/orthosim/core/version.hpp.in ${CMAKE_BINARY_DIR}/generated/orthosim/core/version.hpp @ONLY)
+
+file(GLOB_RECURSE ORTHOSIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/orthosim/*.cpp)
+add_library(orthosim STATIC ${ORTHOSIM_SOURCES})
+target_include_directories(orthosim PUBLIC ${CMAKE_SOURCE_DIR}/src ${CMAKE_BINARY_DIR}/generated)
+target_compile_options(orthosim PRIVATE ${ORTHOSIM_WARNINGS})
+target_link_libraries(orthosim PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json TBB::tbb fmt::fmt
+                      Threads::Threads PRIVATE OpenVDB::openvdb Open3D::Open3D)
+
+file(GLOB ORTHOSIM_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/orthosim/*.cpp)
+add_executable(orthosim_cli ${ORTHOSIM_APP_SOURCES})
+set_target_properties(orthosim_cli PROPERTIES OUTPUT_NAME orthosim RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_compile_options(orthosim_cli PRIVATE ${ORTHOSIM_WARNINGS})
+target_link_libraries(orthosim_cli PRIVATE orthosim CLI11::CLI11)
+
+enable_testing()
+include(GoogleTest)
+file(GLOB ORTHOSIM_TEST_DIRS LIST_DIRECTORIES true ${CMAKE_SOURCE_DIR}/tests/*)
+foreach(dir ${ORTHOSIM_TEST_DIRS})
+  get_filename_component(module ${dir} NAME)
+  file(GLOB module_tests CONFIGURE_DEPENDS ${dir}/*.cpp)
+  if(IS_DIRECTORY ${dir} AND module_tests AND NOT module STREQUAL "fuzz")
+    add_executable(test_${module} ${module_tests})
+    target_compile_options(test_${module} PRIVATE ${ORTHOSIM_WARNINGS})
+    target_include_directories(test_${module} PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+    target_link_libraries(test_${module} PRIVATE orthosim GTest::gtest GTest::gtest_main)
+    target_compile_definitions(test_${module} PRIVATE
+      ORTHOSIM_CLI="$<TARGET_FILE:orthosim_cli>"
+      ORTHOSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+    add_dependencies(test_${module} orthosim_cli)
+    gtest_discover_tests(test_${module} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  endif()
+endforeach()
+
+if(ORTHOSIM_BUILD_BENCH AND NOT ORTHOSIM_SANITIZE)
+  find_package(benchmark REQUIRED)
+  find_package(fcl REQUIRED)
+  file(GLOB ORTHOSIM_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/*.cpp)
+  foreach(src ${ORTHOSIM_BENCH_SOURCES})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(bench_${name} ${src})
+    target_include_directories(bench_${name} PRIVATE ${CMAKE_SOURCE_DIR}/bench)
+    target_link_libraries(bench_${name} PRIVATE orthosim benchmark::benchmark fcl Open3D::Open3D)
+  endforeach()
+endif()
+
+if(ORTHOSIM_FUZZ)
+  file(GLOB ORTHOSIM_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/fuzz/*.cpp)
+  foreach(src ${ORTHOSIM_FUZZ_SOURCES})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(fuzz_${name} ${src})
+    target_compile_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
+    target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
+    target_link_libraries(fuzz_${name} PRIVATE orthosim)
+  endforeach()
+endif()
