@@ -17,6 +17,12 @@ option(ORTHOSIM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanit
 option(ORTHOSIM_BUILD_BENCH "Build the benchmarks" ON)
 option(ORTHOSIM_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 
+# ccache, when present, only speeds up rebuilds across work trees; the build does not need it.
+find_program(ORTHOSIM_CCACHE ccache)
+if(ORTHOSIM_CCACHE)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${ORTHOSIM_CCACHE})
+endif()
+
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB ${CMAKE_SOURCE_DIR}/cmake)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
