@@ -17,6 +17,7 @@ packages=(
   libopen3d-dev          # ball pivoting (seed resection), peer ICP in benchmarks
   libfcl-dev             # peer collision library in benchmarks
   clang libclang-rt-14-dev  # libFuzzer targets (make fuzz)
+  chromium               # the report's browser test (headless screenshot of report.html)
 )
 if [ -n "${ORTHOSIM_EXTRA_PACKAGES:-}" ]; then
   # shellcheck disable=SC2206

@@ -1,0 +1,40 @@
+#pragma once
+// An interactive 3-D view (rotate: drag, zoom: wheel) for the self-contained HTML report: a
+// small WebGL viewer of our own, data inlined as base64 typed arrays, no network needed.
+#include <array>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "orthosim/mesh/triangle_mesh.hpp"
+
+namespace orthosim::report {
+
+struct ViewerMesh {
+  std::string name;
+  const mesh::TriangleMesh* mesh = nullptr;
+  Eigen::Isometry3d scene_from_mesh = Eigen::Isometry3d::Identity();
+  std::array<float, 4> rgba{0.9f, 0.85f, 0.75f, 1.0f};
+};
+
+struct ViewerPoints {
+  std::string name;
+  std::vector<Eigen::Vector3d> points;  ///< scene coordinates
+  std::array<float, 4> rgba{0.85f, 0.1f, 0.1f, 1.0f};
+  float size_px = 6.0f;
+};
+
+/// The viewer's shared JavaScript (include once per page, inside a <script> element).
+const std::string& viewer_script();
+
+/// A <figure> with a canvas `id` and the script call that draws the scene into it. After the
+/// first frame the canvas gets data-status="drawn" and data-nonbg-pixels=<count of pixels that
+/// differ from the background>, which the browser test reads.
+std::string viewer_figure(const std::string& id, const std::string& caption,
+                          const std::vector<ViewerMesh>& meshes, const std::vector<ViewerPoints>& points);
+
+/// Standard base64 of raw bytes.
+std::string base64(const void* data, std::size_t size);
+
+}  // namespace orthosim::report

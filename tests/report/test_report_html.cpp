@@ -1,0 +1,46 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "orthosim/report/html.hpp"
+#include "orthosim/report/svg.hpp"
+#include "orthosim/report/viewer.hpp"
+
+namespace orthosim::report {
+namespace {
+
+TEST(Base64, KnownVectors) {
+  EXPECT_EQ(base64("", 0), "");
+  EXPECT_EQ(base64("f", 1), "Zg==");
+  EXPECT_EQ(base64("fo", 2), "Zm8=");
+  EXPECT_EQ(base64("foo", 3), "Zm9v");
+  EXPECT_EQ(base64("foobar", 6), "Zm9vYmFy");
+}
+
+TEST(Svg, EscapesTextAndDrawsOneBarPerFiniteValue) {
+  const std::string svg = svg_bar_chart({"a<b", "c"}, {{"s1", {1.0, 2.0}}, {"s2", {3.0, std::nan("")}}},
+                                        {.title = "T&T", .y_label = "deg"});
+  EXPECT_NE(svg.find("a&lt;b"), std::string::npos);
+  EXPECT_NE(svg.find("T&amp;T"), std::string::npos);
+  std::size_t bars = 0;
+  for (std::size_t p = svg.find("<rect x="); p != std::string::npos; p = svg.find("<rect x=", p + 1)) ++bars;
+  EXPECT_EQ(bars, 3u + 2u);  // three finite bars + two legend swatches
+}
+
+TEST(Svg, FreeMapHasACellPerGridPoint) {
+  const std::string svg = svg_free_map({0, 1, 2}, {0, 1}, {true, false, true, true, true, false}, "x", "y", {});
+  std::size_t cells = 0;
+  for (std::size_t p = svg.find("<rect x="); p != std::string::npos; p = svg.find("<rect x=", p + 1)) ++cells;
+  EXPECT_EQ(cells, 6u + 2u);
+}
+
+TEST(Html, PageEmbedsSummaryWithoutBreakingTheScriptElement) {
+  const std::string page = render_page("T", "S", {{"a", "A", html_table({"k", "v"}, {{"x", "1"}})}},
+                                       R"({"note":"</script><b>"})", false);
+  EXPECT_EQ(page.find("</script><b>"), std::string::npos);
+  EXPECT_NE(page.find("<\\/script><b>"), std::string::npos);
+  EXPECT_NE(page.find("<td>x</td><td>1</td>"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace orthosim::report
