@@ -1,0 +1,182 @@
+// The eq. 5-1 bounding-sphere hierarchy: structure, enclosure, radial intervals, nearest query.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "../collision/test_meshes.hpp"
+#include "orthosim/core/error.hpp"
+#include "orthosim/geometry/closest_point_triangle.hpp"
+#include "orthosim/spatial/sphere_tree.hpp"
+
+namespace orthosim::spatial {
+namespace {
+
+using V = Eigen::Vector3d;
+
+/// Checks every structural invariant; returns the triangle indices found in leaves.
+void check_structure(const SphereTree& tree, const mesh::TriangleMesh& m, std::size_t max_children) {
+  const auto& nodes = tree.nodes();
+  std::vector<int> parent_count(nodes.size(), 0);
+  std::vector<int> leaf_of_triangle(m.triangle_count(), 0);
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    const SphereNode& n = nodes[i];
+    const V c = n.centre_d();
+    if (n.is_leaf()) {
+      ASSERT_LT(n.first, m.triangle_count());
+      ++leaf_of_triangle[n.first];
+      for (int k = 0; k < 3; ++k) {
+        const V& p = m.corner(n.first, k);
+        EXPECT_LE((p - c).norm(), n.radius) << "leaf " << i;
+      }
+      continue;
+    }
+    if (max_children) {
+      EXPECT_LE(n.count, max_children);
+    }
+    EXPECT_GE(n.count, 2u);
+    ASSERT_LE(n.first + n.count, nodes.size());
+    EXPECT_GT(n.first, i);  // breadth-first: children after their parent
+    for (std::uint32_t k = n.first; k < n.first + n.count; ++k) {
+      ++parent_count[k];
+      const SphereNode& ch = nodes[k];
+      EXPECT_LE((ch.centre_d() - c).norm() + ch.radius, n.radius * (1 + 1e-6) + 1e-6) << "node " << i;
+      EXPECT_LE(n.r_min, ch.r_min);
+      EXPECT_GE(n.r_max, ch.r_max);
+    }
+  }
+  EXPECT_EQ(parent_count[0], 0);
+  for (std::size_t i = 1; i < nodes.size(); ++i) EXPECT_EQ(parent_count[i], 1) << i;
+  for (int c : leaf_of_triangle) EXPECT_EQ(c, 1);
+}
+
+TEST(SphereTree, StructureAndEnclosureOnASphere) {
+  const auto m = test::icosphere(V(1, 2, 3), 30.0, 4);  // 5120 triangles
+  for (std::size_t k : {std::size_t{0}, std::size_t{2}, std::size_t{4}, std::size_t{8}}) {
+    SphereTreeOptions o;
+    o.max_children = k;
+    const auto tree = SphereTree::build(m, o);
+    check_structure(tree, m, k);
+    EXPECT_EQ(tree.leaf_count(), m.triangle_count());
+    const auto& levels = tree.nodes_per_level();
+    ASSERT_GE(levels.size(), 2u);
+    EXPECT_EQ(levels.front(), m.triangle_count());
+    EXPECT_EQ(levels.back(), 1u);
+    for (std::size_t i = 1; i < levels.size(); ++i) EXPECT_LT(levels[i], levels[i - 1]);
+    // Budget of the issue (≤ 48 bytes per facet) for the default fan-out and the flat groups;
+    // a binary split (k = 2) needs ~2 nodes per facet and exceeds it by design.
+    if (k == 0 || k >= 4) {
+      EXPECT_LE(tree.memory_bytes(), 48 * m.triangle_count()) << "k = " << k;
+    }
+    if (k == 0) {
+      EXPECT_EQ(tree.intermediate_count(), 0u);
+    }
+  }
+}
+
+TEST(SphereTree, Level1GroupsRespectTheMergingDistance) {
+  // Every level-1 group gathers leaves within d0 of its seed (eq. 5-1, i = 0), so the leaf
+  // centres under a level-1 node are within 2·d0 of each other — with or without splitting.
+  const auto m = test::icosphere(V::Zero(), 40.0, 4);
+  for (std::size_t k : {std::size_t{0}, std::size_t{8}}) {
+    SphereTreeOptions o;
+    o.max_children = k;
+    o.d0_mm = 5.0;
+    const auto tree = SphereTree::build(m, o);
+    const auto& nodes = tree.nodes();
+    std::size_t level1 = 0;
+    for (std::size_t i = 0; i < nodes.size(); ++i) {
+      if (tree.level(i) != 1 || tree.is_intermediate(i)) continue;
+      ++level1;
+      std::vector<V> leaves;
+      std::vector<std::uint32_t> todo{static_cast<std::uint32_t>(i)};
+      while (!todo.empty()) {
+        const auto& n = nodes[todo.back()];
+        todo.pop_back();
+        if (n.is_leaf()) {
+          leaves.push_back(n.centre_d());
+        } else {
+          for (std::uint32_t c = n.first; c < n.first + n.count; ++c) todo.push_back(c);
+        }
+      }
+      for (const V& a : leaves)
+        for (const V& b : leaves) EXPECT_LE((a - b).norm(), 2 * o.d0_mm + 1e-4);
+    }
+    // Level 1 holds the merged groups and the leaves that stayed alone.
+    EXPECT_GT(level1, 0u);
+    EXPECT_LE(level1, tree.nodes_per_level()[1]);
+  }
+  SphereTreeOptions o;
+  o.max_children = 0;
+  o.d0_mm = 5.0;
+  const auto tree = SphereTree::build(m, o);
+  // Larger d0, fewer levels (eq. 5-1 doubles d at every level).
+  o.d0_mm = 20.0;
+  EXPECT_LE(SphereTree::build(m, o).nodes_per_level().size(), tree.nodes_per_level().size());
+}
+
+TEST(SphereTree, RadialIntervalsBoundEveryPoint) {
+  std::mt19937_64 rng(5);
+  const auto m = test::lumpy_sphere(rng, V(0, 0, 0), 20, 3, 2.0);
+  const V centre(3, -1, 2);
+  SphereTreeOptions o;
+  o.radial_centre = centre;
+  const auto tree = SphereTree::build(m, o);
+  ASSERT_TRUE(tree.has_radial_intervals());
+  std::uniform_real_distribution<double> u(0, 1);
+  for (const auto& n : tree.nodes()) {
+    if (!n.is_leaf()) continue;
+    for (int s = 0; s < 20; ++s) {
+      double a = u(rng), b = u(rng);
+      if (a + b > 1) a = 1 - a, b = 1 - b;
+      const V p = m.corner(n.first, 0) + a * (m.corner(n.first, 1) - m.corner(n.first, 0)) +
+                  b * (m.corner(n.first, 2) - m.corner(n.first, 0));
+      const double r = (p - centre).norm();
+      EXPECT_LE(n.r_min, r + 1e-9);
+      EXPECT_GE(n.r_max, r - 1e-9);
+    }
+  }
+  // Without a centre the interval never prunes.
+  const auto plain = SphereTree::build(m);
+  EXPECT_EQ(plain.root().r_min, 0.0f);
+  EXPECT_TRUE(std::isinf(plain.root().r_max));
+}
+
+TEST(SphereTree, NearestTriangleEqualsBruteForce) {
+  std::mt19937_64 rng(9);
+  const auto m = test::lumpy_sphere(rng, V(0, 0, 0), 15, 3, 1.5);
+  for (bool radial : {false, true}) {
+    SphereTreeOptions o;
+    if (radial) o.radial_centre = V(1, 1, 1);
+    const auto tree = SphereTree::build(m, o);
+    std::uniform_real_distribution<double> u(-30, 30);
+    for (int q = 0; q < 300; ++q) {
+      const V p(u(rng), u(rng), u(rng));
+      double brute = 1e300;
+      for (std::size_t t = 0; t < m.triangle_count(); ++t)
+        brute = std::min(brute, geometry::closest_point_on_triangle(p, m.corner(t, 0), m.corner(t, 1), m.corner(t, 2))
+                                    .squared_distance);
+      const auto r = nearest_triangle(tree, m, p);
+      ASSERT_GE(r.triangle, 0);
+      EXPECT_NEAR(r.distance, std::sqrt(brute), 1e-9);
+      // A bound below the true distance finds nothing.
+      EXPECT_LT(nearest_triangle(tree, m, p, std::sqrt(brute) * 0.99).triangle, 0);
+    }
+  }
+}
+
+TEST(SphereTree, BadInputIsAnInputError) {
+  mesh::TriangleMesh empty;
+  EXPECT_THROW(SphereTree::build(empty), InputError);
+  auto m = test::icosphere(V::Zero(), 1, 0);
+  SphereTreeOptions o;
+  o.d0_mm = 0;
+  EXPECT_THROW(SphereTree::build(m, o), InputError);
+  m.triangles[0][1] = 999;
+  EXPECT_THROW(SphereTree::build(m), InputError);
+  m = test::icosphere(V::Zero(), 1, 0);
+  m.vertices[0].x() = std::nan("");
+  EXPECT_THROW(SphereTree::build(m), InputError);
+}
+
+}  // namespace
+}  // namespace orthosim::spatial
