@@ -3,20 +3,43 @@
 // engine and its users (rom, resection): the engine may add fields and functions, but keeps
 // these names and meanings. Queries follow FCL's shape: a request says what to compute, a result
 // is filled, callers never pay for what they did not ask.
+//
+// Frames: every point in a result is in PELVIS coordinates; the femur is placed by
+// `pelvis_from_femur` (mm). Signed distances are negative when the surfaces interpenetrate.
+//
+// Broad phase: simultaneous depth-first descent of both bounding-sphere hierarchies
+// (spatial/sphere_tree.hpp, eq. 5-1), transforming only femur sphere centres (§5.4: the reason
+// for spheres). Two prunes: sphere separation by more than the threshold, and — when both
+// bodies were made with a `rotation_centre` — radial intervals about that centre farther apart
+// than the threshold plus the pose's "slack" |pelvis_from_femur·c_femur − c_pelvis| (zero for a
+// pure rotation about the joint centre; the prune stays exact for any pose, it just weakens as
+// the slack grows). See docs/collision.md.
+#include <array>
 #include <cstdint>
+#include <limits>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <vector>
 
 #include <Eigen/Geometry>
 
 #include "orthosim/mesh/triangle_mesh.hpp"
+#include "orthosim/spatial/sphere_tree.hpp"
 
 namespace orthosim::collision {
 
 /// seed: the dissertation's narrow phase (pelvis vertices against femur triangles, Fig. 5-8).
-/// exact: symmetric vertex tests plus triangle–triangle intersection (default).
+/// exact: symmetric vertex tests plus triangle–triangle intersection (default); in practice the
+/// full triangle–triangle distance (vertex–face and edge–edge), so that an edge crossing
+/// between vertices is never missed.
 enum class NarrowPhase { seed, exact };
+
+/// Which hierarchy the broad phase descends when both nodes are internal.
+/// pelvis_first: the dissertation's order (Fig. 5-6: the pelvic hierarchy is fully descended
+/// before the femur's). larger_first (default): the node with the larger sphere, which visits
+/// far fewer node pairs; both find the same leaf pairs.
+enum class DescentOrder { larger_first, pelvis_first };
 
 struct CollisionRequest {
   NarrowPhase mode = NarrowPhase::exact;
@@ -25,12 +48,21 @@ struct CollisionRequest {
   std::size_t max_contacts = 10000;
   bool want_distance = false;          ///< fill min_signed_distance_mm exactly
   bool stop_at_first = false;          ///< return at the first touching/penetrating pair
+  // --- additions (compatible) ---
+  /// Fill `penetration` (depth and location of the deepest vertex inside the other bone).
+  /// Implied by want_distance when the bones penetrate.
+  bool want_penetration_depth = false;
+  DescentOrder descent = DescentOrder::larger_first;
+  bool use_radial_pruning = true;      ///< only effective when both bodies have a rotation_centre
 };
 
 struct Contact {
   Eigen::Vector3d point_on_pelvis;  ///< in pelvis coordinates
   Eigen::Vector3d point_on_femur;   ///< in pelvis coordinates
-  double signed_distance_mm = 0;    ///< negative: penetrating
+  /// Negative: penetrating. exact mode: the triangle pair's distance, 0 for crossing triangles
+  /// (both points are then a common point). seed mode: the pelvis vertex's distance to the
+  /// femur triangle, signed by the femur triangle's normal (Fig. 5-8B).
+  double signed_distance_mm = 0;
   std::int32_t pelvis_triangle = -1;
   std::int32_t femur_triangle = -1;
 };
@@ -38,27 +70,78 @@ struct Contact {
 struct CollisionStats {
   std::uint64_t node_pairs_tested = 0;
   std::uint64_t leaf_pairs = 0;
+  std::uint64_t radial_prunes = 0;   ///< pairs rejected by the radial intervals
+};
+
+/// The deepest vertex of one bone inside the other (signed distance to the other surface,
+/// sign from angle-weighted pseudo-normals).
+struct Penetration {
+  double depth_mm = 0;               ///< ≥ 0; 0 when nothing penetrates
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();           ///< the deepest vertex (pelvis coords)
+  Eigen::Vector3d surface_point = Eigen::Vector3d::Zero();   ///< its closest point on the other bone
+  bool vertex_of_pelvis = true;      ///< whose vertex it is
+  std::int32_t vertex = -1;          ///< its index in that bone's mesh
 };
 
 struct CollisionResult {
   bool impinging = false;    ///< touching || penetrating
-  bool touching = false;
-  bool penetrating = false;
+  bool touching = false;     ///< closest distance below the threshold (also true when crossing)
+  bool penetrating = false;  ///< exact: some triangles cross; seed: a pelvis vertex behind a femur triangle
   /// Minimum signed distance between the surfaces (mm) when want_distance; otherwise an upper
   /// bound good only up to the threshold (+inf when nothing is within it).
+  /// When penetrating and depth is known: −penetration.depth_mm.
   double min_signed_distance_mm = 0;
-  std::vector<Contact> contacts;
+  std::vector<Contact> contacts;     ///< at most max_contacts (when want_contacts)
+  std::size_t contact_count = 0;     ///< all contacts found, also beyond max_contacts
+  Penetration penetration;           ///< when want_penetration_depth (or want_distance)
   CollisionStats stats;
+};
+
+struct BodyOptions {
+  double d0_mm = 10.0;                              ///< eq. 5-1 merging distance at level 0
+  std::optional<Eigen::Vector3d> rotation_centre;  ///< enables radial-interval pruning
+  std::size_t max_children = 8;                     ///< see SphereTreeOptions
 };
 
 /// One bone prepared for repeated queries: the mesh and its bounding-sphere hierarchy.
 /// `rotation_centre` (in the body's own coordinates, e.g. the hip centre) lets the engine prune
 /// with radial intervals when the relative motion is a rotation about that point.
-class Body;
+/// Thread-safe for concurrent queries.
+class Body {
+ public:
+  Body(const mesh::TriangleMesh& mesh, const BodyOptions& options);
+  const mesh::TriangleMesh& mesh() const { return mesh_; }
+  const spatial::SphereTree& tree() const { return tree_; }
+  const std::optional<Eigen::Vector3d>& rotation_centre() const { return options_.rotation_centre; }
+  const BodyOptions& options() const { return options_; }
 
-struct BodyOptions {
-  double d0_mm = 10.0;                              ///< eq. 5-1 merging distance at level 0
-  std::optional<Eigen::Vector3d> rotation_centre;  ///< enables radial-interval pruning
+  /// Signed distance from `p` (body coordinates) to the surface, negative inside (angle-
+  /// weighted pseudo-normals; meaningful for closed, outward-oriented meshes). Searches only
+  /// within `max_distance`; returns +inf (and no point) beyond it.
+  struct SignedDistance {
+    double distance = std::numeric_limits<double>::infinity();
+    Eigen::Vector3d closest = Eigen::Vector3d::Zero();
+    std::int32_t triangle = -1;
+  };
+  SignedDistance signed_distance(const Eigen::Vector3d& p,
+                                 double max_distance = std::numeric_limits<double>::infinity()) const;
+
+  /// Vertex adjacency (CSR), built on first use.
+  struct Topology {
+    std::vector<std::uint32_t> vertex_offsets;  ///< neighbours of v: [offsets[v], offsets[v+1])
+    std::vector<std::uint32_t> vertex_neighbours;
+    std::vector<Eigen::Vector3d> vertex_normals;        ///< angle-weighted, unit
+    std::vector<std::array<std::int32_t, 3>> edge_neighbour;  ///< triangle across edge k (ab, bc, ca), -1 if none
+    std::vector<Eigen::Vector3d> face_normals;          ///< unit
+  };
+  const Topology& topology() const;
+
+ private:
+  mesh::TriangleMesh mesh_;
+  BodyOptions options_;
+  spatial::SphereTree tree_;
+  mutable std::once_flag topology_once_;
+  mutable std::unique_ptr<Topology> topology_;
 };
 
 /// Builds a body; the mesh is copied so the body owns everything it needs.
@@ -67,5 +150,41 @@ std::shared_ptr<const Body> make_body(const mesh::TriangleMesh& mesh, const Body
 /// Collision query between the pelvis and the femur posed by `pelvis_from_femur`.
 CollisionResult collide(const Body& pelvis, const Body& femur,
                         const Eigen::Isometry3d& pelvis_from_femur, const CollisionRequest& request);
+
+// ---- Minimum distance (for sub-degree refinement in ROM) ----
+
+struct DistanceRequest {
+  /// Only distances below this bound are searched (branch and bound starts with it): a pose
+  /// known to be ≥ bound apart costs almost nothing. +inf: the true minimum.
+  double upper_bound_mm = std::numeric_limits<double>::infinity();
+  /// Pairs that cannot improve the best distance by more than this are skipped (0: exact).
+  double absolute_tolerance_mm = 0;
+  bool use_radial_pruning = true;
+};
+
+struct DistanceResult {
+  /// Minimum unsigned distance between the surfaces (0 when they cross); +inf when none is
+  /// below upper_bound_mm.
+  double distance_mm = std::numeric_limits<double>::infinity();
+  bool intersecting = false;         ///< the surfaces cross (distance 0)
+  Eigen::Vector3d point_on_pelvis = Eigen::Vector3d::Zero();  ///< pelvis coordinates
+  Eigen::Vector3d point_on_femur = Eigen::Vector3d::Zero();   ///< pelvis coordinates
+  std::int32_t pelvis_triangle = -1;
+  std::int32_t femur_triangle = -1;
+  CollisionStats stats;
+};
+
+/// Minimum distance between the surfaces, by simultaneous descent pruned with the best distance
+/// so far (sphere and radial lower bounds). Exact up to absolute_tolerance_mm.
+DistanceResult distance(const Body& pelvis, const Body& femur,
+                        const Eigen::Isometry3d& pelvis_from_femur, const DistanceRequest& request = {});
+
+/// Penetration depth of the posed bones: flood fill from the crossing triangles over the
+/// vertices that lie inside the other bone; reports the deepest. `result` of a previous exact
+/// collide() at the same pose supplies the crossing triangles (its contacts must have been
+/// requested); without crossings the depth is 0.
+Penetration penetration_depth(const Body& pelvis, const Body& femur,
+                              const Eigen::Isometry3d& pelvis_from_femur,
+                              const std::vector<Contact>& crossing_contacts);
 
 }  // namespace orthosim::collision

@@ -1,0 +1,463 @@
+// Impingement detection (§5.2): broad phase over two bounding-sphere hierarchies, narrow phase
+// by the dissertation's vertex–triangle Voronoi test (seed) or triangle–triangle distance and
+// intersection (exact); minimum distance by branch and bound; penetration depth by flood fill.
+#include "orthosim/collision/collision.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_set>
+
+#include "orthosim/geometry/closest_point_triangle.hpp"
+#include "orthosim/geometry/triangle_triangle.hpp"
+
+namespace orthosim::collision {
+
+using spatial::SphereNode;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+Body::Body(const mesh::TriangleMesh& mesh, const BodyOptions& options)
+    : mesh_(mesh), options_(options) {
+  spatial::SphereTreeOptions t;
+  t.d0_mm = options.d0_mm;
+  t.max_children = options.max_children;
+  t.radial_centre = options.rotation_centre;
+  tree_ = spatial::SphereTree::build(mesh_, t);
+}
+
+std::shared_ptr<const Body> make_body(const mesh::TriangleMesh& mesh, const BodyOptions& options) {
+  return std::make_shared<const Body>(mesh, options);
+}
+
+const Body::Topology& Body::topology() const {
+  std::call_once(topology_once_, [this] {
+    auto topo = std::make_unique<Topology>();
+    const std::size_t nv = mesh_.vertex_count();
+    const std::size_t nt = mesh_.triangle_count();
+    topo->face_normals.resize(nt);
+    topo->vertex_normals.assign(nv, Eigen::Vector3d::Zero());
+    for (std::size_t t = 0; t < nt; ++t) {
+      Eigen::Vector3d n = mesh_.scaled_normal(t);
+      const double len = n.norm();
+      topo->face_normals[t] = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero();
+      for (int k = 0; k < 3; ++k) {
+        // Angle-weighted pseudo-normal (Bærentzen & Aanæs): sign-correct at vertices.
+        const Eigen::Vector3d e1 = mesh_.corner(t, (k + 1) % 3) - mesh_.corner(t, k);
+        const Eigen::Vector3d e2 = mesh_.corner(t, (k + 2) % 3) - mesh_.corner(t, k);
+        const double l1 = e1.norm(), l2 = e2.norm();
+        if (l1 > 0 && l2 > 0) {
+          const double angle = std::acos(std::clamp(e1.dot(e2) / (l1 * l2), -1.0, 1.0));
+          topo->vertex_normals[static_cast<std::size_t>(mesh_.triangles[t][k])] += angle * topo->face_normals[t];
+        }
+      }
+    }
+    for (auto& n : topo->vertex_normals) {
+      const double len = n.norm();
+      if (len > 0) n /= len;
+    }
+    // Half-edges sorted by (min, max) vertex pair → neighbour across each edge.
+    struct HalfEdge {
+      std::uint64_t key;
+      std::uint32_t tri;
+      std::uint8_t edge;
+    };
+    std::vector<HalfEdge> he;
+    he.reserve(3 * nt);
+    for (std::size_t t = 0; t < nt; ++t)
+      for (int k = 0; k < 3; ++k) {
+        const auto a = static_cast<std::uint32_t>(mesh_.triangles[t][k]);
+        const auto b = static_cast<std::uint32_t>(mesh_.triangles[t][(k + 1) % 3]);
+        he.push_back({(std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), static_cast<std::uint32_t>(t),
+                      static_cast<std::uint8_t>(k)});
+      }
+    std::sort(he.begin(), he.end(), [](const HalfEdge& x, const HalfEdge& y) {
+      return x.key < y.key || (x.key == y.key && x.tri < y.tri);
+    });
+    topo->edge_neighbour.assign(nt, {-1, -1, -1});
+    std::vector<std::uint32_t> degree(nv, 0);
+    for (std::size_t i = 0; i < he.size();) {
+      std::size_t j = i;
+      while (j < he.size() && he[j].key == he[i].key) ++j;
+      if (j - i == 2) {  // manifold edge: link the two triangles
+        topo->edge_neighbour[he[i].tri][he[i].edge] = static_cast<std::int32_t>(he[i + 1].tri);
+        topo->edge_neighbour[he[i + 1].tri][he[i + 1].edge] = static_cast<std::int32_t>(he[i].tri);
+      }
+      ++degree[he[i].key >> 32];
+      ++degree[he[i].key & 0xFFFFFFFFu];
+      i = j;
+    }
+    topo->vertex_offsets.assign(nv + 1, 0);
+    for (std::size_t v = 0; v < nv; ++v) topo->vertex_offsets[v + 1] = topo->vertex_offsets[v] + degree[v];
+    topo->vertex_neighbours.resize(topo->vertex_offsets[nv]);
+    std::vector<std::uint32_t> fill(topo->vertex_offsets.begin(), topo->vertex_offsets.end() - 1);
+    for (std::size_t i = 0; i < he.size();) {
+      std::size_t j = i;
+      while (j < he.size() && he[j].key == he[i].key) ++j;
+      const auto a = static_cast<std::uint32_t>(he[i].key >> 32);
+      const auto b = static_cast<std::uint32_t>(he[i].key & 0xFFFFFFFFu);
+      topo->vertex_neighbours[fill[a]++] = b;
+      topo->vertex_neighbours[fill[b]++] = a;
+      i = j;
+    }
+    topology_ = std::move(topo);
+  });
+  return *topology_;
+}
+
+Body::SignedDistance Body::signed_distance(const Eigen::Vector3d& p, double max_distance) const {
+  SignedDistance out;
+  const auto nearest = spatial::nearest_triangle(tree_, mesh_, p, max_distance);
+  if (nearest.triangle < 0) return out;
+  const Topology& topo = topology();
+  const auto t = static_cast<std::size_t>(nearest.triangle);
+  using geometry::TriangleFeature;
+  Eigen::Vector3d n;
+  auto vertex_normal = [&](int k) { return topo.vertex_normals[static_cast<std::size_t>(mesh_.triangles[t][k])]; };
+  auto edge_normal = [&](int k) {  // edge k joins corners k and k+1
+    Eigen::Vector3d e = topo.face_normals[t];
+    const std::int32_t other = topo.edge_neighbour[t][k];
+    if (other >= 0) e += topo.face_normals[static_cast<std::size_t>(other)];
+    return e;
+  };
+  switch (nearest.closest.feature) {
+    case TriangleFeature::V1: n = vertex_normal(0); break;
+    case TriangleFeature::V2: n = vertex_normal(1); break;
+    case TriangleFeature::V3: n = vertex_normal(2); break;
+    case TriangleFeature::E12: n = edge_normal(0); break;
+    case TriangleFeature::E23: n = edge_normal(1); break;
+    case TriangleFeature::E13: n = edge_normal(2); break;
+    default: n = topo.face_normals[t]; break;
+  }
+  out.triangle = nearest.triangle;
+  out.closest = nearest.closest.point;
+  out.distance = (p - out.closest).dot(n) < 0 ? -nearest.distance : nearest.distance;
+  return out;
+}
+
+namespace {
+
+struct Pose {
+  Eigen::Matrix3d R;
+  Eigen::Vector3d t;
+  Eigen::Vector3d apply(const Eigen::Vector3d& p) const { return R * p + t; }
+};
+
+/// The radial slack |pelvis_from_femur·c_f − c_p| (see collision.hpp), or −1 when radial
+/// pruning does not apply.
+double radial_slack(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pose, bool wanted) {
+  if (!wanted || !pelvis.rotation_centre() || !femur.rotation_centre()) return -1;
+  return (pose * *femur.rotation_centre() - *pelvis.rotation_centre()).norm();
+}
+
+/// Broad-phase pair test: may the subtrees come within `margin`? (sphere, then radial).
+struct PairTest {
+  const std::vector<SphereNode>& pn;
+  const std::vector<SphereNode>& fn;
+  const Pose& pose;
+  double slack;  // < 0: no radial prune
+  CollisionStats& stats;
+
+  /// Lower bound of the distance between the subtrees (−inf-ish when they overlap).
+  double lower_bound(std::uint32_t p, std::uint32_t f) const {
+    const SphereNode& a = pn[p];
+    const SphereNode& b = fn[f];
+    const Eigen::Vector3d cf = pose.apply(b.centre_d());
+    const double d = (a.centre_d() - cf).norm() - a.radius - b.radius;
+    if (slack < 0) return d;
+    const double radial = std::max(double(a.r_min) - double(b.r_max), double(b.r_min) - double(a.r_max)) - slack;
+    return std::max(d, radial);
+  }
+
+  bool may_touch(std::uint32_t p, std::uint32_t f, double margin) const {
+    ++stats.node_pairs_tested;
+    const SphereNode& a = pn[p];
+    const SphereNode& b = fn[f];
+    if (slack >= 0) {
+      const double limit = margin + slack;
+      if (double(a.r_min) - double(b.r_max) > limit || double(b.r_min) - double(a.r_max) > limit) {
+        ++stats.radial_prunes;
+        return false;
+      }
+    }
+    const Eigen::Vector3d cf = pose.apply(b.centre_d());
+    const double rs = double(a.radius) + double(b.radius) + margin;
+    return (a.centre_d() - cf).squaredNorm() <= rs * rs;
+  }
+};
+
+bool descend_pelvis(const SphereNode& a, const SphereNode& b, DescentOrder order) {
+  if (a.is_leaf()) return false;
+  if (b.is_leaf()) return true;
+  return order == DescentOrder::pelvis_first || a.radius >= b.radius;
+}
+
+struct CrossingPair {
+  std::int32_t pelvis_triangle;
+  std::int32_t femur_triangle;
+};
+
+Penetration flood_penetration(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pelvis_from_femur,
+                              const std::vector<CrossingPair>& pairs) {
+  Penetration best;
+  if (pairs.empty()) return best;
+  const Eigen::Isometry3d femur_from_pelvis = pelvis_from_femur.inverse();
+  // One side at a time: vertices of `own` inside `other`, reached from the crossing triangles.
+  auto side = [&](const Body& own, const Body& other, bool own_is_pelvis) {
+    const auto& topo = own.topology();
+    std::vector<char> seen(own.mesh().vertex_count(), 0);
+    std::vector<std::uint32_t> queue;
+    for (const auto& pr : pairs) {
+      const auto t = static_cast<std::size_t>(own_is_pelvis ? pr.pelvis_triangle : pr.femur_triangle);
+      for (int k = 0; k < 3; ++k) {
+        const auto v = static_cast<std::uint32_t>(own.mesh().triangles[t][k]);
+        if (!seen[v]) seen[v] = 1, queue.push_back(v);
+      }
+    }
+    for (std::size_t q = 0; q < queue.size(); ++q) {
+      const std::uint32_t v = queue[q];
+      const Eigen::Vector3d& x = own.mesh().vertices[v];
+      // x in the other body's frame.
+      const Eigen::Vector3d y = own_is_pelvis ? Eigen::Vector3d(femur_from_pelvis * x) : Eigen::Vector3d(pelvis_from_femur * x);
+      const auto sd = other.signed_distance(y);
+      if (!(sd.distance < 0)) continue;
+      if (-sd.distance > best.depth_mm) {
+        best.depth_mm = -sd.distance;
+        best.vertex_of_pelvis = own_is_pelvis;
+        best.vertex = static_cast<std::int32_t>(v);
+        best.point = own_is_pelvis ? x : Eigen::Vector3d(pelvis_from_femur * x);
+        best.surface_point = own_is_pelvis ? Eigen::Vector3d(pelvis_from_femur * sd.closest) : sd.closest;
+      }
+      for (std::uint32_t i = topo.vertex_offsets[v]; i < topo.vertex_offsets[v + 1]; ++i) {
+        const std::uint32_t w = topo.vertex_neighbours[i];
+        if (!seen[w]) seen[w] = 1, queue.push_back(w);
+      }
+    }
+  };
+  side(pelvis, femur, true);
+  side(femur, pelvis, false);
+  return best;
+}
+
+}  // namespace
+
+CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pelvis_from_femur,
+                        const CollisionRequest& request) {
+  CollisionResult result;
+  result.min_signed_distance_mm = kInf;
+  const double thr = request.touching_threshold_mm;
+  const Pose pose{pelvis_from_femur.linear(), pelvis_from_femur.translation()};
+  const auto& pn = pelvis.tree().nodes();
+  const auto& fn = femur.tree().nodes();
+  const double slack = radial_slack(pelvis, femur, pelvis_from_femur, request.use_radial_pruning);
+  PairTest test{pn, fn, pose, slack, result.stats};
+  const bool exact = request.mode == NarrowPhase::exact;
+  const bool need_crossings = exact && (request.want_penetration_depth || request.want_distance);
+  std::vector<CrossingPair> crossings;
+  struct SeedRecord {
+    std::int32_t vertex, pelvis_triangle, femur_triangle;
+    double distance;
+    bool behind, face;
+    Eigen::Vector3d on_femur;
+  };
+  std::vector<SeedRecord> seed_records;
+  const auto& pm = pelvis.mesh();
+  const auto& fm = femur.mesh();
+
+  auto add_contact = [&](const Eigen::Vector3d& on_p, const Eigen::Vector3d& on_f, double sd, std::int32_t pt,
+                         std::int32_t ft) {
+    ++result.contact_count;
+    if (request.want_contacts && result.contacts.size() < request.max_contacts)
+      result.contacts.push_back({on_p, on_f, sd, pt, ft});
+  };
+
+  // The narrow phase of one leaf pair; returns true when the query may stop.
+  auto narrow = [&](std::uint32_t pt_u, std::uint32_t ft_u) {
+    ++result.stats.leaf_pairs;
+    const auto pt = static_cast<std::size_t>(pt_u);
+    const auto ft = static_cast<std::size_t>(ft_u);
+    const Eigen::Vector3d& a0 = pm.corner(pt, 0);
+    const Eigen::Vector3d& a1 = pm.corner(pt, 1);
+    const Eigen::Vector3d& a2 = pm.corner(pt, 2);
+    const Eigen::Vector3d b0 = pose.apply(fm.corner(ft, 0));
+    const Eigen::Vector3d b1 = pose.apply(fm.corner(ft, 1));
+    const Eigen::Vector3d b2 = pose.apply(fm.corner(ft, 2));
+    bool hit = false;
+    if (exact) {
+      const auto td = geometry::triangle_distance(a0, a1, a2, b0, b1, b2);
+      if (td.intersecting) {
+        result.penetrating = result.touching = true;
+        if (need_crossings) crossings.push_back({static_cast<std::int32_t>(pt), static_cast<std::int32_t>(ft)});
+        add_contact(td.on_first, td.on_second, 0.0, static_cast<std::int32_t>(pt), static_cast<std::int32_t>(ft));
+        result.min_signed_distance_mm = std::min(result.min_signed_distance_mm, 0.0);
+        hit = true;
+      } else if (td.distance < thr) {
+        result.touching = true;
+        add_contact(td.on_first, td.on_second, td.distance, static_cast<std::int32_t>(pt), static_cast<std::int32_t>(ft));
+        result.min_signed_distance_mm = std::min(result.min_signed_distance_mm, td.distance);
+        hit = true;
+      }
+    } else {
+      // Fig. 5-8: each pelvis vertex against the femur triangle by Voronoi regions. The
+      // verdict per vertex is taken after the descent, from its closest femur triangle among
+      // all it was tested against ("continuously updating the closest distance", §5.2).
+      const Eigen::Vector3d n = (b1 - b0).cross(b2 - b0);
+      const std::array<const Eigen::Vector3d*, 3> pv{&a0, &a1, &a2};
+      for (int k = 0; k < 3; ++k) {
+        const auto cp = geometry::closest_point_on_triangle(*pv[k], b0, b1, b2);
+        const double d = std::sqrt(cp.squared_distance);
+        seed_records.push_back({pm.triangles[pt][k], static_cast<std::int32_t>(pt), static_cast<std::int32_t>(ft), d,
+                                (*pv[k] - cp.point).dot(n) < 0, cp.feature == geometry::TriangleFeature::F, cp.point});
+        if (d < thr) hit = true;  // the vertex's closest distance is at most d: touching is certain
+      }
+    }
+    return hit && request.stop_at_first;
+  };
+
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> stack;
+  stack.reserve(256);
+  if (test.may_touch(0, 0, thr)) stack.emplace_back(0u, 0u);
+  bool stopped = false;
+  while (!stack.empty() && !stopped) {
+    const auto [p, f] = stack.back();
+    stack.pop_back();
+    const SphereNode& a = pn[p];
+    const SphereNode& b = fn[f];
+    if (a.is_leaf() && b.is_leaf()) {
+      stopped = narrow(a.first, b.first);
+      continue;
+    }
+    // Children pushed in reverse so that they are visited in order (depth first, Fig. 5-6).
+    if (descend_pelvis(a, b, request.descent)) {
+      for (std::uint32_t c = a.first + a.count; c-- > a.first;)
+        if (test.may_touch(c, f, thr)) stack.emplace_back(c, f);
+    } else {
+      for (std::uint32_t c = b.first + b.count; c-- > b.first;)
+        if (test.may_touch(p, c, thr)) stack.emplace_back(p, c);
+    }
+  }
+  if (!exact) {
+    // Per pelvis vertex: its closest tested femur triangle decides (ties: lower triangle id).
+    std::sort(seed_records.begin(), seed_records.end(), [](const SeedRecord& x, const SeedRecord& y) {
+      if (x.vertex != y.vertex) return x.vertex < y.vertex;
+      if (x.distance != y.distance) return x.distance < y.distance;
+      return x.femur_triangle < y.femur_triangle;
+    });
+    for (std::size_t i = 0; i < seed_records.size(); ++i) {
+      if (i > 0 && seed_records[i].vertex == seed_records[i - 1].vertex) continue;
+      const SeedRecord& r = seed_records[i];
+      const bool touching = r.distance < thr;
+      // Fig. 5-8B: behind the femur triangle → penetrating. Beyond the threshold only when the
+      // vertex projects onto the face itself (a reading behind an edge or corner far from the
+      // surface is the artefact of a neighbouring triangle's plane).
+      const bool penetrating = r.behind && (touching || r.face);
+      if (!touching && !penetrating) continue;
+      const double sd = r.behind ? -r.distance : r.distance;
+      result.touching |= touching;
+      if (penetrating) {
+        result.penetrating = true;
+        if (r.distance > result.penetration.depth_mm) {
+          result.penetration.depth_mm = r.distance;
+          result.penetration.point = pm.vertices[static_cast<std::size_t>(r.vertex)];
+          result.penetration.surface_point = r.on_femur;
+          result.penetration.vertex_of_pelvis = true;
+          result.penetration.vertex = r.vertex;
+        }
+      }
+      add_contact(pm.vertices[static_cast<std::size_t>(r.vertex)], r.on_femur, sd, r.pelvis_triangle, r.femur_triangle);
+      result.min_signed_distance_mm = std::min(result.min_signed_distance_mm, sd);
+    }
+  }
+  result.impinging = result.touching || result.penetrating;
+
+  if (exact && result.penetrating && (request.want_penetration_depth || request.want_distance) && !stopped) {
+    result.penetration = flood_penetration(pelvis, femur, pelvis_from_femur, crossings);
+    result.min_signed_distance_mm = -result.penetration.depth_mm;
+  } else if (!exact && result.penetrating) {
+    result.min_signed_distance_mm = -result.penetration.depth_mm;
+  }
+  if (request.want_distance && !result.penetrating) {
+    const auto d = distance(pelvis, femur, pelvis_from_femur, DistanceRequest{kInf, 0, request.use_radial_pruning});
+    result.min_signed_distance_mm = d.distance_mm;
+    result.stats.node_pairs_tested += d.stats.node_pairs_tested;
+    result.stats.leaf_pairs += d.stats.leaf_pairs;
+    result.stats.radial_prunes += d.stats.radial_prunes;
+  }
+  return result;
+}
+
+DistanceResult distance(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pelvis_from_femur,
+                        const DistanceRequest& request) {
+  DistanceResult out;
+  const Pose pose{pelvis_from_femur.linear(), pelvis_from_femur.translation()};
+  const auto& pn = pelvis.tree().nodes();
+  const auto& fn = femur.tree().nodes();
+  const double slack = radial_slack(pelvis, femur, pelvis_from_femur, request.use_radial_pruning);
+  PairTest test{pn, fn, pose, slack, out.stats};
+  const auto& pm = pelvis.mesh();
+  const auto& fm = femur.mesh();
+  const double tol = std::max(0.0, request.absolute_tolerance_mm);
+  double best = request.upper_bound_mm;
+
+  struct Item {
+    std::uint32_t p, f;
+    double lb;
+  };
+  std::vector<Item> stack;
+  std::vector<Item> kids;
+  ++out.stats.node_pairs_tested;
+  stack.push_back({0, 0, test.lower_bound(0, 0)});
+  while (!stack.empty()) {
+    const Item it = stack.back();
+    stack.pop_back();
+    if (it.lb >= best - tol) continue;
+    const SphereNode& a = pn[it.p];
+    const SphereNode& b = fn[it.f];
+    if (a.is_leaf() && b.is_leaf()) {
+      ++out.stats.leaf_pairs;
+      const auto pt = static_cast<std::size_t>(a.first);
+      const auto ft = static_cast<std::size_t>(b.first);
+      const auto td = geometry::triangle_distance(pm.corner(pt, 0), pm.corner(pt, 1), pm.corner(pt, 2),
+                                                  pose.apply(fm.corner(ft, 0)), pose.apply(fm.corner(ft, 1)),
+                                                  pose.apply(fm.corner(ft, 2)));
+      if (td.distance < best) {
+        best = td.distance;
+        out.distance_mm = td.distance;
+        out.intersecting = td.intersecting;
+        out.point_on_pelvis = td.on_first;
+        out.point_on_femur = td.on_second;
+        out.pelvis_triangle = static_cast<std::int32_t>(pt);
+        out.femur_triangle = static_cast<std::int32_t>(ft);
+        if (td.intersecting) break;  // nothing is closer than crossing
+      }
+      continue;
+    }
+    kids.clear();
+    if (descend_pelvis(a, b, DescentOrder::larger_first)) {
+      for (std::uint32_t c = a.first; c < a.first + a.count; ++c) {
+        ++out.stats.node_pairs_tested;
+        const double lb = test.lower_bound(c, it.f);
+        if (lb < best - tol) kids.push_back({c, it.f, lb});
+      }
+    } else {
+      for (std::uint32_t c = b.first; c < b.first + b.count; ++c) {
+        ++out.stats.node_pairs_tested;
+        const double lb = test.lower_bound(it.p, c);
+        if (lb < best - tol) kids.push_back({it.p, c, lb});
+      }
+    }
+    // Most promising pair on top: it tightens `best` soonest.
+    std::sort(kids.begin(), kids.end(), [](const Item& x, const Item& y) { return x.lb > y.lb; });
+    stack.insert(stack.end(), kids.begin(), kids.end());
+  }
+  return out;
+}
+
+Penetration penetration_depth(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pelvis_from_femur,
+                              const std::vector<Contact>& crossing_contacts) {
+  std::vector<CrossingPair> pairs;
+  for (const auto& c : crossing_contacts)
+    if (c.signed_distance_mm <= 0 && c.pelvis_triangle >= 0 && c.femur_triangle >= 0)
+      pairs.push_back({c.pelvis_triangle, c.femur_triangle});
+  return flood_penetration(pelvis, femur, pelvis_from_femur, pairs);
+}
+
+}  // namespace orthosim::collision
