@@ -6,6 +6,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>  // cross() in scaled_normal
 
 namespace orthosim::mesh {
 
