@@ -35,6 +35,23 @@ const Body::Topology& Body::topology() const {
     const std::size_t nt = mesh_.triangle_count();
     topo->face_normals.resize(nt);
     topo->vertex_normals.assign(nv, Eigen::Vector3d::Zero());
+    // Coincident vertices (an STL triangle soup) are one vertex for the topology.
+    topo->canonical.resize(nv);
+    {
+      std::vector<std::uint32_t> order(nv);
+      for (std::uint32_t v = 0; v < nv; ++v) order[v] = v;
+      const auto& X = mesh_.vertices;
+      auto less = [&](std::uint32_t a, std::uint32_t b) {
+        if (X[a].x() != X[b].x()) return X[a].x() < X[b].x();
+        if (X[a].y() != X[b].y()) return X[a].y() < X[b].y();
+        if (X[a].z() != X[b].z()) return X[a].z() < X[b].z();
+        return a < b;
+      };
+      std::sort(order.begin(), order.end(), less);
+      for (std::size_t i = 0; i < nv; ++i)
+        topo->canonical[order[i]] = (i > 0 && X[order[i]] == X[order[i - 1]]) ? topo->canonical[order[i - 1]] : order[i];
+    }
+    auto canon = [&](std::int32_t v) { return topo->canonical[static_cast<std::size_t>(v)]; };
     for (std::size_t t = 0; t < nt; ++t) {
       Eigen::Vector3d n = mesh_.scaled_normal(t);
       const double len = n.norm();
@@ -46,7 +63,7 @@ const Body::Topology& Body::topology() const {
         const double l1 = e1.norm(), l2 = e2.norm();
         if (l1 > 0 && l2 > 0) {
           const double angle = std::acos(std::clamp(e1.dot(e2) / (l1 * l2), -1.0, 1.0));
-          topo->vertex_normals[static_cast<std::size_t>(mesh_.triangles[t][k])] += angle * topo->face_normals[t];
+          topo->vertex_normals[canon(mesh_.triangles[t][k])] += angle * topo->face_normals[t];
         }
       }
     }
@@ -64,8 +81,8 @@ const Body::Topology& Body::topology() const {
     he.reserve(3 * nt);
     for (std::size_t t = 0; t < nt; ++t)
       for (int k = 0; k < 3; ++k) {
-        const auto a = static_cast<std::uint32_t>(mesh_.triangles[t][k]);
-        const auto b = static_cast<std::uint32_t>(mesh_.triangles[t][(k + 1) % 3]);
+        const auto a = canon(mesh_.triangles[t][k]);
+        const auto b = canon(mesh_.triangles[t][(k + 1) % 3]);
         he.push_back({(std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), static_cast<std::uint32_t>(t),
                       static_cast<std::uint8_t>(k)});
       }
@@ -111,7 +128,9 @@ Body::SignedDistance Body::signed_distance(const Eigen::Vector3d& p, double max_
   const auto t = static_cast<std::size_t>(nearest.triangle);
   using geometry::TriangleFeature;
   Eigen::Vector3d n;
-  auto vertex_normal = [&](int k) { return topo.vertex_normals[static_cast<std::size_t>(mesh_.triangles[t][k])]; };
+  auto vertex_normal = [&](int k) {
+    return topo.vertex_normals[topo.canonical[static_cast<std::size_t>(mesh_.triangles[t][k])]];
+  };
   auto edge_normal = [&](int k) {  // edge k joins corners k and k+1
     Eigen::Vector3d e = topo.face_normals[t];
     const std::int32_t other = topo.edge_neighbour[t][k];
@@ -208,7 +227,7 @@ Penetration flood_penetration(const Body& pelvis, const Body& femur, const Eigen
     for (const auto& pr : pairs) {
       const auto t = static_cast<std::size_t>(own_is_pelvis ? pr.pelvis_triangle : pr.femur_triangle);
       for (int k = 0; k < 3; ++k) {
-        const auto v = static_cast<std::uint32_t>(own.mesh().triangles[t][k]);
+        const auto v = topo.canonical[static_cast<std::size_t>(own.mesh().triangles[t][k])];
         if (!seen[v]) seen[v] = 1, queue.push_back(v);
       }
     }

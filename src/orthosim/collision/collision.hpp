@@ -126,8 +126,10 @@ class Body {
   SignedDistance signed_distance(const Eigen::Vector3d& p,
                                  double max_distance = std::numeric_limits<double>::infinity()) const;
 
-  /// Vertex adjacency (CSR), built on first use.
+  /// Vertex adjacency (CSR) over canonical vertices (exactly coincident vertices, as in an
+  /// STL soup, are one), built on first use.
   struct Topology {
+    std::vector<std::uint32_t> canonical;       ///< representative of each mesh vertex
     std::vector<std::uint32_t> vertex_offsets;  ///< neighbours of v: [offsets[v], offsets[v+1])
     std::vector<std::uint32_t> vertex_neighbours;
     std::vector<Eigen::Vector3d> vertex_normals;        ///< angle-weighted, unit

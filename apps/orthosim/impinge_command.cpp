@@ -1,0 +1,143 @@
+// `orthosim impinge`: one impingement query between two bone models (§5.2) — are they touching
+// (closer than the threshold) or penetrating at the given pose, where, and how deep.
+#include <chrono>
+#include <cmath>
+#include <iostream>
+#include <string>
+
+#include <fmt/format.h>
+
+#include "command.hpp"
+#include "orthosim/collision/collision.hpp"
+#include "orthosim/core/atomic_file.hpp"
+#include "orthosim/core/error.hpp"
+#include "orthosim/core/provenance.hpp"
+#include "orthosim/core/transform.hpp"
+#include "orthosim/mesh/io.hpp"
+
+namespace orthosim::cli {
+namespace {
+
+struct ImpingeOptions {
+  std::string pelvis;
+  std::string femur;
+  std::string pose;
+  std::string mode = "exact";
+  double threshold = 0.1;
+  std::string contacts;
+  bool json = false;
+  double d0 = 10.0;
+};
+
+/// POSE.json: {"pelvis_from_femur": [[4 numbers] x 4]} (row-major, mm).
+Eigen::Isometry3d read_pose(const std::string& path) {
+  nlohmann::json doc;
+  try {
+    doc = nlohmann::json::parse(read_file(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path, std::string("not valid JSON: ") + e.what());
+  }
+  if (!doc.is_object() || !doc.contains("pelvis_from_femur"))
+    throw InputError(path, "missing \"pelvis_from_femur\" (a 4x4 row-major matrix, mm)");
+  return parse_matrix4_json(doc["pelvis_from_femur"], path);
+}
+
+nlohmann::json finite_or_null(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+void run(const ImpingeOptions& o) {
+  collision::CollisionRequest rq;
+  if (o.mode == "exact") {
+    rq.mode = collision::NarrowPhase::exact;
+  } else if (o.mode == "seed") {
+    rq.mode = collision::NarrowPhase::seed;
+  } else {
+    throw InputError("--mode", "must be exact or seed, got '" + o.mode + "'");
+  }
+  if (!(o.threshold >= 0) || !std::isfinite(o.threshold))
+    throw InputError("--threshold", fmt::format("must be a finite distance ≥ 0 mm, got {}", o.threshold));
+  if (!(o.d0 > 0)) throw InputError("--d0", fmt::format("must be positive, got {}", o.d0));
+  rq.touching_threshold_mm = o.threshold;
+  rq.want_contacts = !o.contacts.empty();
+  rq.want_distance = true;
+  rq.want_penetration_depth = true;
+
+  const mesh::TriangleMesh pelvis_mesh = mesh::read_mesh(o.pelvis);
+  const mesh::TriangleMesh femur_mesh = mesh::read_mesh(o.femur);
+  const Eigen::Isometry3d pose = o.pose.empty() ? Eigen::Isometry3d::Identity() : read_pose(o.pose);
+
+  collision::BodyOptions bo;
+  bo.d0_mm = o.d0;
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto pelvis = collision::make_body(pelvis_mesh, bo);
+  const auto femur = collision::make_body(femur_mesh, bo);
+  const auto t1 = std::chrono::steady_clock::now();
+  const auto r = collision::collide(*pelvis, *femur, pose, rq);
+  const auto t2 = std::chrono::steady_clock::now();
+  const double build_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+  const double query_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
+
+  if (!o.contacts.empty()) {
+    write_file_atomically(o.contacts, [&](std::ostream& out) {
+      out << "pelvis_x,pelvis_y,pelvis_z,femur_x,femur_y,femur_z,signed_distance_mm,pelvis_triangle,femur_triangle\n";
+      for (const auto& c : r.contacts) {
+        out << fmt::format("{},{},{},{},{},{},{},{},{}\n", c.point_on_pelvis.x(), c.point_on_pelvis.y(),
+                           c.point_on_pelvis.z(), c.point_on_femur.x(), c.point_on_femur.y(), c.point_on_femur.z(),
+                           c.signed_distance_mm, c.pelvis_triangle, c.femur_triangle);
+      }
+    });
+  }
+
+  if (o.json) {
+    nlohmann::json doc = make_output_document("orthosim.impinge/1");
+    doc["inputs"] = nlohmann::json::array({describe_input(o.pelvis), describe_input(o.femur)});
+    if (!o.pose.empty()) doc["inputs"].push_back(describe_input(o.pose));
+    doc["parameters"] = {{"mode", o.mode}, {"touching_threshold_mm", o.threshold}, {"d0_mm", o.d0},
+                         {"pelvis_from_femur", matrix4_to_json(pose)}};
+    doc["impinging"] = r.impinging;
+    doc["touching"] = r.touching;
+    doc["penetrating"] = r.penetrating;
+    doc["min_signed_distance_mm"] = finite_or_null(r.min_signed_distance_mm);
+    doc["contact_count"] = r.contact_count;
+    doc["penetration_depth_mm"] = r.penetration.depth_mm;
+    if (r.penetrating) {
+      doc["penetration_point"] = {r.penetration.point.x(), r.penetration.point.y(), r.penetration.point.z()};
+      doc["penetration_vertex_of"] = r.penetration.vertex_of_pelvis ? "pelvis" : "femur";
+    }
+    doc["time_ms"] = query_ms;
+    doc["build_ms"] = build_ms;
+    doc["stats"] = {{"node_pairs_tested", r.stats.node_pairs_tested}, {"leaf_pairs", r.stats.leaf_pairs},
+                    {"pelvis_facets", pelvis_mesh.triangle_count()}, {"femur_facets", femur_mesh.triangle_count()},
+                    {"pelvis_nodes_per_level", pelvis->tree().nodes_per_level()},
+                    {"femur_nodes_per_level", femur->tree().nodes_per_level()}};
+    if (!o.contacts.empty()) doc["contacts_csv"] = o.contacts;
+    std::cout << doc.dump(2) << "\n";
+    return;
+  }
+  std::cout << fmt::format("impinging              {}\n", r.impinging ? "yes" : "no");
+  std::cout << fmt::format("touching               {} (threshold {} mm)\n", r.touching ? "yes" : "no", o.threshold);
+  std::cout << fmt::format("penetrating            {}\n", r.penetrating ? "yes" : "no");
+  std::cout << fmt::format("min signed distance    {:.6g} mm\n", r.min_signed_distance_mm);
+  if (r.penetrating) std::cout << fmt::format("penetration depth      {:.6g} mm\n", r.penetration.depth_mm);
+  std::cout << fmt::format("contacts               {}\n", r.contact_count);
+  std::cout << fmt::format("query time             {:.3f} ms (hierarchies built in {:.1f} ms)\n", query_ms, build_ms);
+}
+
+void register_impinge(CLI::App& root) {
+  auto opts = std::make_shared<ImpingeOptions>();
+  CLI::App* cmd = root.add_subcommand(
+      "impinge", "Impingement between two bone models at a pose (§5.2): touching, penetrating, distance, contacts");
+  cmd->add_option("--pelvis", opts->pelvis, "pelvis surface model (STL, OBJ, PLY, VTP; mm)")->required();
+  cmd->add_option("--femur", opts->femur, "femur surface model (mm)")->required();
+  cmd->add_option("--pelvis-from-femur", opts->pose,
+                  "POSE.json {\"pelvis_from_femur\": 4x4 row-major, mm}; default: the meshes as they lie");
+  cmd->add_option("--mode", opts->mode, "narrow phase: exact (default) or seed (the dissertation's Fig. 5-8)");
+  cmd->add_option("--threshold", opts->threshold, "touching threshold in mm (default 0.1, §5.2)");
+  cmd->add_option("--d0", opts->d0, "eq. 5-1 merging distance d0 in mm (default 10)");
+  cmd->add_option("--contacts", opts->contacts, "write the contacts as CSV (pelvis coordinates)");
+  cmd->add_flag("--json", opts->json, "print JSON");
+  cmd->callback([opts] { run(*opts); });
+}
+
+}  // namespace
+ORTHOSIM_REGISTER_COMMAND(register_impinge);
+}  // namespace orthosim::cli
