@@ -1,0 +1,122 @@
+#pragma once
+// The hip joint as the ROM simulation sees it: a pose evaluator (the collision engine behind a
+// small interface, so that the search, the description of impingements, the maps and the
+// playback can be tested with analytic evaluators), the anatomical frames, and what is needed to
+// name the structures that meet (region labels per triangle or the radii for geometric rules).
+#include <chrono>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "orthosim/anatomy/frames.hpp"
+#include "orthosim/collision/collision.hpp"
+#include "orthosim/rom/motion.hpp"
+#include "orthosim/rom/search.hpp"
+
+namespace orthosim::rom {
+
+/// Answers a collision query for the femur posed by pelvis_from_femur (pelvis coordinates).
+class PoseEvaluator {
+ public:
+  virtual ~PoseEvaluator() = default;
+  virtual collision::CollisionResult evaluate(const Eigen::Isometry3d& pelvis_from_femur,
+                                              const collision::CollisionRequest& request) const = 0;
+};
+
+/// Optional anatomical labels per triangle (e.g. the hip phantom's regions).
+struct RegionLabels {
+  std::vector<std::string> names;          ///< region id → name
+  std::vector<std::int32_t> per_triangle;  ///< triangle → region id (−1: unlabelled)
+  std::string name_of(std::int32_t triangle) const;  ///< "" when unknown
+};
+
+struct JointModel {
+  const PoseEvaluator* evaluator = nullptr;
+  anatomy::HipFrames frames;
+  std::optional<RegionLabels> pelvis_labels;
+  std::optional<RegionLabels> femur_labels;
+  double head_radius_mm = 24.0;        ///< femoral head radius for the geometric rules
+  double acetabulum_radius_mm = 27.0;  ///< acetabular radius for the geometric rules
+};
+
+/// Head and acetabulum radii about FHC / HC: median distance of the surface points within 30°
+/// of the superior axis (the dome of the cup and the top of the head are concentric with the
+/// joint in every hip). Leaves the defaults when no points qualify.
+void estimate_joint_radii(JointModel& model, const mesh::TriangleMesh& pelvis,
+                          const mesh::TriangleMesh& femur);
+
+struct RomOptions {
+  SearchOptions search;
+  collision::NarrowPhase mode = collision::NarrowPhase::exact;
+  std::size_t max_contacts = 20000;
+};
+
+/// Where the first impingement is and what meets (§5.2; Table 5-5 is the angle only).
+struct Impingement {
+  double angle_deg = 0;          ///< motion parameter of the refined first contact
+  JointAngles angles;            ///< joint angles there
+  std::size_t contact_count = 0;
+  Eigen::Vector3d centroid_mm = Eigen::Vector3d::Zero();  ///< pelvic frame (origin HC)
+  double depth_mm = 0;           ///< penetration at the 1° step that first detected it
+  double depth_at_contact_mm = 0;  ///< penetration at the refined first contact
+  double clock_hours = 12;       ///< acetabular clock: 12 superior, 3 anterior (both sides)
+  std::string clock;             ///< "h:mm"
+  std::vector<std::string> structures;  ///< "femur part vs pelvis part", most contacts first
+  std::vector<collision::Contact> contacts;  ///< points in pelvic-frame coordinates
+};
+
+struct MotionResult {
+  Motion motion;
+  SearchResult search;
+  std::optional<Impingement> impingement;
+  double time_ms = 0;
+};
+
+/// The acetabular clock of a direction given in pelvic-frame coordinates (only its components
+/// perpendicular to X count): 12 o'clock superior, 3 o'clock anterior on both sides.
+double clock_hours(const Eigen::Vector3d& direction_pelvic, anatomy::Side side);
+std::string clock_text(double hours);
+
+/// Geometric rules for the structure a contact point belongs to (used without labels).
+/// Femur point in femoral-frame coordinates: head–neck junction within 5 mm of the head
+/// radius, greater trochanter lateral and away from the head, shaft distally, neck otherwise.
+std::string femur_structure(const Eigen::Vector3d& p_femoral, double head_radius_mm);
+/// Pelvis point in pelvic-frame coordinates: acetabular rim within 6 mm of the acetabular
+/// radius; otherwise AIIS (superior-anterior), ilium (superior-posterior), pubis
+/// (inferior-anterior) or ischium (inferior-posterior).
+std::string pelvis_structure(const Eigen::Vector3d& p_pelvic, anatomy::Side side,
+                             double acetabulum_radius_mm);
+
+/// The femur at neutral must not touch the pelvis: InputError(source) giving depth and location
+/// (pelvic frame and clock) otherwise — never a silent "ROM 0".
+void check_neutral_pose(const JointModel& model, const RomOptions& options,
+                        const std::string& source);
+
+/// Searches one motion (seed steps, refinement) and describes its first impingement.
+MotionResult simulate_motion(const JointModel& model, const Motion& motion, const RomOptions& options);
+
+/// Describes the contacts at a pose (the motion parameter is only recorded).
+Impingement describe_impingement(const JointModel& model, const Eigen::Isometry3d& pelvis_from_femur,
+                                 const RomOptions& options);
+
+/// The probe of the search for one motion: pose at s → collision query → impinging, distance.
+ProbeFn make_probe(const JointModel& model, const Motion& motion, const RomOptions& options);
+
+/// The evaluator backed by the collision engine (collision/collision.hpp).
+class CollisionEvaluator final : public PoseEvaluator {
+ public:
+  CollisionEvaluator(std::shared_ptr<const collision::Body> pelvis,
+                     std::shared_ptr<const collision::Body> femur)
+      : pelvis_(std::move(pelvis)), femur_(std::move(femur)) {}
+  collision::CollisionResult evaluate(const Eigen::Isometry3d& pelvis_from_femur,
+                                      const collision::CollisionRequest& request) const override;
+
+ private:
+  std::shared_ptr<const collision::Body> pelvis_;
+  std::shared_ptr<const collision::Body> femur_;
+};
+
+}  // namespace orthosim::rom
