@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <limits>
 #include <optional>
 #include <vector>
@@ -1118,9 +1119,25 @@ TriangleMesh parse_mesh(std::string_view bytes, MeshFormat format, const std::st
   return mesh;
 }
 
+namespace {
+/// The whole file in one read of its size (an 80k-facet STL is 4 MB: no stream-buffer copies);
+/// core's read_file words the errors for anything unusual (missing, a directory, unreadable).
+std::string read_bytes(const fs::path& path) {
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  if (ec || !fs::is_regular_file(path, ec)) return read_file(path);
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return read_file(path);
+  std::string bytes(static_cast<std::size_t>(size), '\0');
+  in.read(bytes.data(), static_cast<std::streamsize>(size));
+  if (in.gcount() != static_cast<std::streamsize>(size)) return read_file(path);  // changed under us
+  return bytes;
+}
+}  // namespace
+
 TriangleMesh read_mesh(const fs::path& path, LengthUnit unit) {
   const MeshFormat format = mesh_format_from_path(path);
-  const std::string bytes = read_file(path);
+  const std::string bytes = read_bytes(path);
   return parse_mesh(bytes, format, path.string(), unit);
 }
 
