@@ -1,0 +1,112 @@
+// Closest point on a mesh through the box hierarchy: identical to a linear scan over every
+// triangle (exact closest points), with and without warm-start hints, on a region of
+// interest, and refused on bad input.
+#include <gtest/gtest.h>
+
+#include <limits>
+
+#include "orthosim/core/error.hpp"
+#include "orthosim/core/random.hpp"
+#include "orthosim/spatial/point_mesh_query.hpp"
+#include "spatial/analytic_surfaces.hpp"
+
+using Eigen::Vector3d;
+using orthosim::spatial::MeshPointResult;
+using orthosim::spatial::PointMeshQuery;
+
+namespace {
+
+MeshPointResult linear_scan(const orthosim::mesh::TriangleMesh& m, const Vector3d& p,
+                            const std::vector<std::int32_t>* subset = nullptr) {
+  MeshPointResult best;
+  auto consider = [&](std::size_t t) {
+    const auto r = orthosim::geometry::closest_point_on_triangle(p, m.corner(t, 0), m.corner(t, 1), m.corner(t, 2));
+    if (r.squared_distance < best.squared_distance) {
+      best = {r.point, r.squared_distance, static_cast<std::int32_t>(t), r.feature};
+    }
+  };
+  if (subset) {
+    for (auto t : *subset) consider(static_cast<std::size_t>(t));
+  } else {
+    for (std::size_t t = 0; t < m.triangle_count(); ++t) consider(t);
+  }
+  return best;
+}
+
+Vector3d random_point(std::mt19937_64& rng, double scale) {
+  return scale * Vector3d(orthosim::standard_normal(rng), orthosim::standard_normal(rng),
+                          orthosim::standard_normal(rng));
+}
+
+TEST(PointMeshQuery, EqualsLinearScan) {
+  const auto m = orthosim::test::make_bumpy_sphere(25.0, 48, 30);
+  for (int leaf : {1, 4, 8}) {
+    const PointMeshQuery q(m, {}, {leaf});
+    EXPECT_EQ(q.triangle_count(), m.triangle_count());
+    auto rng = orthosim::make_stream_rng(5, static_cast<std::uint64_t>(leaf));
+    for (int i = 0; i < 400; ++i) {
+      // Near the surface (the ICP case), inside, and far away.
+      const double scale = (i % 3 == 0) ? 15.0 : (i % 3 == 1 ? 30.0 : 200.0);
+      const Vector3d p = random_point(rng, scale);
+      const MeshPointResult a = q.closest_point(p);
+      const MeshPointResult b = linear_scan(m, p);
+      EXPECT_DOUBLE_EQ(a.squared_distance, b.squared_distance);
+      EXPECT_LT((a.point - b.point).norm(), 1e-9);
+      EXPECT_GE(a.triangle, 0);
+      // The reported triangle really holds the point at that distance.
+      const auto t = static_cast<std::size_t>(a.triangle);
+      const auto r = orthosim::geometry::closest_point_on_triangle(p, m.corner(t, 0), m.corner(t, 1), m.corner(t, 2));
+      EXPECT_DOUBLE_EQ(r.squared_distance, a.squared_distance);
+    }
+  }
+}
+
+TEST(PointMeshQuery, HintsDoNotChangeTheAnswer) {
+  const auto m = orthosim::test::make_bumpy_sphere(25.0, 40, 24);
+  const PointMeshQuery q(m);
+  auto rng = orthosim::make_stream_rng(6, 0);
+  for (int i = 0; i < 300; ++i) {
+    const Vector3d p = random_point(rng, 25.0);
+    const MeshPointResult plain = q.closest_point(p);
+    for (std::int32_t hint : {-1, 0, plain.triangle, static_cast<std::int32_t>(i % m.triangle_count()), 1 << 30}) {
+      const MeshPointResult h = q.closest_point(p, hint);
+      EXPECT_DOUBLE_EQ(h.squared_distance, plain.squared_distance);
+    }
+  }
+}
+
+TEST(PointMeshQuery, RegionOfInterestSubset) {
+  const auto m = orthosim::test::make_bumpy_sphere(25.0, 40, 24);
+  std::vector<std::int32_t> upper;
+  for (std::size_t t = 0; t < m.triangle_count(); ++t) {
+    if (m.corner(t, 0).z() > 5.0) upper.push_back(static_cast<std::int32_t>(t));
+  }
+  const PointMeshQuery q(m, upper);
+  EXPECT_EQ(q.triangle_count(), upper.size());
+  EXPECT_TRUE(q.contains_triangle(upper.front()));
+  auto rng = orthosim::make_stream_rng(7, 0);
+  for (int i = 0; i < 200; ++i) {
+    const Vector3d p = random_point(rng, 30.0);
+    const MeshPointResult a = q.closest_point(p);
+    const MeshPointResult b = linear_scan(m, p, &upper);
+    EXPECT_DOUBLE_EQ(a.squared_distance, b.squared_distance);
+    EXPECT_TRUE(q.contains_triangle(a.triangle));
+  }
+}
+
+TEST(PointMeshQuery, RefusesBadInput) {
+  orthosim::mesh::TriangleMesh empty;
+  EXPECT_THROW(PointMeshQuery(empty, {}, {}, "empty.stl"), orthosim::InputError);
+  auto m = orthosim::test::make_bumpy_sphere(10.0, 8, 6);
+  const std::vector<std::int32_t> bad = {0, 100000};
+  EXPECT_THROW(PointMeshQuery(m, bad), orthosim::InputError);
+  m.vertices[3].x() = std::numeric_limits<double>::quiet_NaN();
+  try {
+    PointMeshQuery q(m, {}, {}, "nan.stl");
+    FAIL();
+  } catch (const orthosim::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("nan.stl: triangle"), std::string::npos);
+  }
+}
+
+}  // namespace
