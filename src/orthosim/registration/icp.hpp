@@ -1,0 +1,62 @@
+#pragma once
+// Iterative closest point (Besl & McKay 1992; Fig. 4-1, steps 1–5), shaped like Open3D's
+// pipelines/registration: a criteria struct in, a result struct out, no global state.
+// Correspondences are exact closest points on the model's triangles (spatial/point_mesh_query).
+#include <span>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "orthosim/spatial/point_mesh_query.hpp"
+
+namespace orthosim::registration {
+
+struct IcpCriteria {
+  int max_iterations = 100;
+  /// Stop when |RMS_k − RMS_{k−1}| falls below this (mm; §4.2: 1e-5).
+  double rms_change_mm = 1e-5;
+  /// Anderson acceleration of the fixed-point iteration (Pavlov et al. 2018, "AA-ICP"), with
+  /// the safeguard that an accelerated pose whose RMS is worse than the last accepted one is
+  /// replaced by the plain ICP step. Plain point-to-point ICP creeps along the surface at a
+  /// linear rate (a 3°/3 mm offset is not recovered to 0.01° in 100 iterations); accelerated,
+  /// it reaches the same minimum in a fraction of the iterations. false = Fig. 4-1 exactly.
+  bool accelerate = true;
+  int anderson_depth = 5;  ///< previous steps mixed by the acceleration
+};
+
+struct IcpResult {
+  /// model_from_points: maps the registration points onto the model.
+  Eigen::Isometry3d transformation = Eigen::Isometry3d::Identity();
+  /// RMS distance (mm) from the transformed points to the model surface.
+  double rms = 0;
+  int iterations = 0;
+  bool converged = false;
+};
+
+/// Reusable per-thread buffers so that repeated registrations do not allocate.
+struct IcpWorkspace {
+  std::vector<Eigen::Vector3d> closest;
+  std::vector<std::int32_t> hints;
+  std::vector<Eigen::Matrix<double, 6, 1>> g_history, f_history;
+};
+
+/// Registers `points` (e.g. camera coordinates) onto `model`, starting from `initial`
+/// (model_from_points). Step 1–2: closest triangle and point per registration point; 3: paired
+/// least-squares rigid fit of the original points to those closest points; 4: transform and
+/// RMS; 5: repeat until the RMS change is below the criteria or the iteration limit.
+/// The RMS of each iteration is measured at correspondence time: the distance from the current
+/// pose's points to their closest surface points.
+/// The points must be registrable (≥ 3, not collinear): check_registrable first.
+IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vector3d> points,
+              const Eigen::Isometry3d& initial, const IcpCriteria& criteria, IcpWorkspace& workspace);
+
+/// Convenience overload with its own workspace.
+IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vector3d> points,
+              const Eigen::Isometry3d& initial = Eigen::Isometry3d::Identity(),
+              const IcpCriteria& criteria = {});
+
+/// RMS distance (mm) from `transform * points` to the surface.
+double rms_to_surface(const spatial::PointMeshQuery& model, std::span<const Eigen::Vector3d> points,
+                      const Eigen::Isometry3d& transform);
+
+}  // namespace orthosim::registration

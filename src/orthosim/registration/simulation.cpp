@@ -1,0 +1,216 @@
+#include "orthosim/registration/simulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "orthosim/core/error.hpp"
+#include "orthosim/core/random.hpp"
+#include "orthosim/core/transform.hpp"
+#include "orthosim/core/units.hpp"
+#include "orthosim/geometry/rigid_fit.hpp"
+#include "orthosim/registration/pattern.hpp"
+
+namespace orthosim::registration {
+
+double NoiseModel::combined_mm() const {
+  return std::sqrt(human_mm * human_mm + segmentation_mm * segmentation_mm + tracking_mm * tracking_mm);
+}
+
+namespace {
+Eigen::Vector3d gaussian3(std::mt19937_64& rng, double sigma) {
+  // Always draw three numbers, even for σ = 0, so that the stream layout (and thus every later
+  // draw) does not depend on which noises are switched on.
+  const double x = standard_normal(rng), y = standard_normal(rng), z = standard_normal(rng);
+  return sigma * Eigen::Vector3d(x, y, z);
+}
+
+Eigen::Vector3d centroid(std::span<const Eigen::Vector3d> pts) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& p : pts) c += p;
+  return c / static_cast<double>(pts.size());
+}
+}  // namespace
+
+std::vector<Eigen::Isometry3d> perturbation_starts(const Perturbation& perturbation,
+                                                   const Eigen::Vector3d& centre) {
+  const double d = perturbation.delta_mm;
+  const double t = deg_to_rad(perturbation.theta_deg);
+  // Table 4-1, rows "Original" and "Perturbation 1".."8".
+  const double rows[9][3] = {{0, 0, 0},  {-d, -d, t}, {-d, d, t},  {d, -d, t}, {d, d, t},
+                             {-d, -d, -t}, {-d, d, -t}, {d, -d, -t}, {d, d, -t}};
+  std::vector<Eigen::Isometry3d> starts;
+  starts.reserve(9);
+  for (const auto& r : rows) {
+    Eigen::Isometry3d s = rotation_about_axis(Eigen::Vector3d::UnitZ(), r[2], centre);
+    s.pretranslate(Eigen::Vector3d(r[0], r[1], 0.0));
+    starts.push_back(s);
+  }
+  return starts;
+}
+
+std::vector<Eigen::Vector3d> digitise(const spatial::PointMeshQuery& surface,
+                                      std::span<const Eigen::Vector3d> pattern, const NoiseModel& noise,
+                                      std::mt19937_64& rng) {
+  std::vector<Eigen::Vector3d> out;
+  out.reserve(pattern.size());
+  const double combined = noise.combined_mm();
+  for (const auto& p : pattern) {
+    const Eigen::Vector3d varied = p + gaussian3(rng, noise.point_variation_mm);
+    const Eigen::Vector3d on_surface = surface.closest_point(varied).point;
+    out.push_back(on_surface + gaussian3(rng, combined));
+  }
+  return out;
+}
+
+PerturbedIcpResult icp_with_perturbations(const spatial::PointMeshQuery& surface,
+                                          std::span<const Eigen::Vector3d> points,
+                                          const Eigen::Isometry3d& initial,
+                                          const Perturbation& perturbation, const IcpCriteria& criteria,
+                                          IcpWorkspace& workspace) {
+  const Eigen::Vector3d start_centre = initial * centroid(points);
+  const std::vector<Eigen::Isometry3d> starts = perturbation_starts(perturbation, start_centre);
+  PerturbedIcpResult out;
+  out.best.rms = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < starts.size(); ++k) {
+    const IcpResult r = icp(surface, points, starts[k] * initial, criteria, workspace);
+    out.total_iterations += r.iterations;
+    if (r.rms < out.best.rms) {
+      out.best = r;
+      out.best_start = static_cast<int>(k);
+    }
+  }
+  return out;
+}
+
+RegistrationTrial simulate_trial(const spatial::PointMeshQuery& surface,
+                                 std::span<const Eigen::Vector3d> pattern,
+                                 std::span<const Eigen::Vector3d> targets,
+                                 const SimulationParameters& parameters, std::uint64_t iteration,
+                                 IcpWorkspace& workspace) {
+  std::mt19937_64 rng = make_stream_rng(parameters.seed, iteration);
+  // b) Point digitisation. The gold standard is the identity, so the digitised points are
+  // "camera" points that the identity maps onto the model.
+  const std::vector<Eigen::Vector3d> points = digitise(surface, pattern, parameters.noise, rng);
+  const Eigen::Vector3d centre = centroid(points);
+
+  // c) Initial registration (model_from_camera estimate).
+  Eigen::Isometry3d initial = Eigen::Isometry3d::Identity();
+  const InitialRegistration& init = parameters.initial;
+  if (!init.landmarks.empty()) {
+    std::vector<Eigen::Vector3d> digitised;
+    for (const auto& l : init.landmarks) digitised.push_back(l + gaussian3(rng, init.landmark_noise_mm));
+    initial = geometry::fit_rigid(digitised, init.landmarks, {}, "initial landmarks").target_from_source;
+  } else {
+    const Eigen::Vector3d t = gaussian3(rng, init.translation_mm);
+    const Eigen::Vector3d r = gaussian3(rng, deg_to_rad(init.rotation_deg));
+    initial.linear() = euler_xyz_to_matrix(r);
+    initial.translation() = centre - initial.linear() * centre + t;
+  }
+
+  // d) ICP from the original start and the eight perturbations; keep the lowest RMS.
+  const PerturbedIcpResult r =
+      icp_with_perturbations(surface, points, initial, parameters.perturbation, parameters.criteria, workspace);
+  RegistrationTrial trial;
+  trial.transformation = r.best.transformation;
+  trial.rms = r.best.rms;
+  trial.best_start = r.best_start;
+  trial.icp_iterations = r.total_iterations;
+  trial.converged = r.best.converged;
+  // Errors against the identity gold standard.
+  trial.translation_error_mm = trial.transformation.translation();
+  const Eigen::Vector3d e = matrix_to_euler_xyz(trial.transformation.linear());
+  trial.rotation_error_deg = Eigen::Vector3d(rad_to_deg(e.x()), rad_to_deg(e.y()), rad_to_deg(e.z()));
+  trial.tre_mm.reserve(targets.size());
+  for (const auto& t : targets) trial.tre_mm.push_back((trial.transformation * t - t).norm());
+  return trial;
+}
+
+namespace {
+double sample_sd(const std::vector<double>& v) {
+  if (v.size() < 2) return 0.0;
+  double m = 0;
+  for (double x : v) m += x;
+  m /= static_cast<double>(v.size());
+  double s = 0;
+  for (double x : v) s += (x - m) * (x - m);
+  return std::sqrt(s / static_cast<double>(v.size() - 1));
+}
+
+Consistency consistency(const std::vector<RegistrationTrial>& trials, bool rotation) {
+  Consistency c;
+  std::vector<double> pooled;
+  for (int k = 0; k < 3; ++k) {
+    std::vector<double> v;
+    for (const auto& t : trials) v.push_back(rotation ? t.rotation_error_deg[k] : t.translation_error_mm[k]);
+    c.axis_2sd[k] = 2.0 * sample_sd(v);
+    pooled.insert(pooled.end(), v.begin(), v.end());
+  }
+  c.all_2sd = 2.0 * sample_sd(pooled);
+  return c;
+}
+}  // namespace
+
+SimulationSummary summarise(std::vector<RegistrationTrial> trials) {
+  SimulationSummary s;
+  const double n = static_cast<double>(trials.size());
+  std::vector<double> rms, tre;
+  for (const auto& t : trials) {
+    rms.push_back(t.rms);
+    s.accuracy_rms_mm += t.rms / n;
+    s.mean_icp_iterations += t.icp_iterations / n;
+    s.converged += t.converged ? 1 : 0;
+    if (t.best_start >= 0 && t.best_start < 9) s.best_start_counts[static_cast<std::size_t>(t.best_start)]++;
+    tre.insert(tre.end(), t.tre_mm.begin(), t.tre_mm.end());
+  }
+  s.rms_sd_mm = sample_sd(rms);
+  s.translation_mm = consistency(trials, false);
+  s.rotation_deg = consistency(trials, true);
+  if (!tre.empty()) {
+    std::sort(tre.begin(), tre.end());
+    double sum = 0;
+    for (double x : tre) sum += x;
+    s.tre_mm.mean = sum / static_cast<double>(tre.size());
+    // 95th percentile by linear interpolation between order statistics.
+    const double pos = 0.95 * static_cast<double>(tre.size() - 1);
+    const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
+    const std::size_t hi = std::min(lo + 1, tre.size() - 1);
+    s.tre_mm.p95 = tre[lo] + (pos - static_cast<double>(lo)) * (tre[hi] - tre[lo]);
+    s.tre_mm.max = tre.back();
+  }
+  s.trials = std::move(trials);
+  return s;
+}
+
+SimulationSummary run_simulation(const spatial::PointMeshQuery& surface,
+                                 std::span<const Eigen::Vector3d> pattern,
+                                 std::span<const Eigen::Vector3d> targets,
+                                 const SimulationParameters& p, const std::string& pattern_source) {
+  check_registrable(pattern, pattern_source);
+  const NoiseModel& n = p.noise;
+  for (double v : {n.point_variation_mm, n.human_mm, n.segmentation_mm, n.tracking_mm,
+                   p.initial.translation_mm, p.initial.rotation_deg, p.initial.landmark_noise_mm}) {
+    if (!(v >= 0.0) || !std::isfinite(v)) throw InputError("registration parameters", "noise σ must be finite and ≥ 0");
+  }
+  if (!std::isfinite(p.perturbation.delta_mm) || !std::isfinite(p.perturbation.theta_deg)) {
+    throw InputError("registration parameters", "perturbation δ and θ must be finite");
+  }
+  if (p.monte_carlo < 1) throw InputError("registration parameters", "Monte-Carlo iterations must be ≥ 1");
+  if (p.criteria.max_iterations < 1) throw InputError("registration parameters", "ICP iteration limit must be ≥ 1");
+  if (!p.initial.landmarks.empty()) check_registrable(p.initial.landmarks, "initial landmarks");
+
+  std::vector<RegistrationTrial> trials(static_cast<std::size_t>(p.monte_carlo));
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, trials.size()),
+                    [&](const tbb::blocked_range<std::size_t>& range) {
+                      IcpWorkspace ws;
+                      for (std::size_t i = range.begin(); i != range.end(); ++i) {
+                        trials[i] = simulate_trial(surface, pattern, targets, p, i, ws);
+                      }
+                    });
+  return summarise(std::move(trials));
+}
+
+}  // namespace orthosim::registration

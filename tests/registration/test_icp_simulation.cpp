@@ -1,0 +1,207 @@
+// ICP and the Monte-Carlo simulator on analytic surfaces: exact recovery without noise, a known
+// offset recovered, the perturbation scheme escaping a constructed local minimum, identical
+// results for 1 and 2 threads, the 2·SD statistics, and degenerate patterns refused.
+#include <gtest/gtest.h>
+
+#include <tbb/global_control.h>
+
+#include <cmath>
+
+#include "orthosim/core/error.hpp"
+#include "orthosim/core/random.hpp"
+#include "orthosim/core/transform.hpp"
+#include "orthosim/core/units.hpp"
+#include "orthosim/registration/icp.hpp"
+#include "orthosim/registration/simulation.hpp"
+#include "spatial/analytic_surfaces.hpp"
+
+using Eigen::Vector3d;
+using namespace orthosim;
+using namespace orthosim::registration;
+
+namespace {
+
+const mesh::TriangleMesh& sphere_mesh() {
+  static const mesh::TriangleMesh m = test::make_bumpy_sphere(25.0, 160, 100);
+  return m;
+}
+
+// Surface points of the upper cap (z > 5) spread by a golden-angle spiral.
+std::vector<Vector3d> cap_pattern(const spatial::PointMeshQuery& q, int n, double z_min = 5.0) {
+  std::vector<Vector3d> out;
+  const double golden = std::numbers::pi * (3.0 - std::sqrt(5.0));
+  for (int i = 0; (int)out.size() < n && i < 100 * n; ++i) {
+    const double z = 1.0 - 2.0 * (i + 0.5) / (4.0 * n);
+    const double r = std::sqrt(1 - z * z);
+    const Vector3d dir(r * std::cos(golden * i), r * std::sin(golden * i), z);
+    const Vector3d p = q.closest_point(40.0 * dir).point;
+    if (p.z() > z_min) out.push_back(p);
+  }
+  return out;
+}
+
+double rotation_error_deg(const Eigen::Isometry3d& t) { return rad_to_deg(rotation_angle(t.linear())); }
+
+TEST(Icp, ZeroNoiseGivesZeroRmsAndIdentity) {
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto pattern = cap_pattern(q, 40);
+  ASSERT_EQ(pattern.size(), 40u);
+  SimulationParameters p;
+  p.noise = {0, 0, 0, 0};
+  p.monte_carlo = 4;
+  const std::vector<Vector3d> targets = {Vector3d(0, 0, 30)};
+  const SimulationSummary s = run_simulation(q, pattern, targets, p);
+  EXPECT_LT(s.accuracy_rms_mm, 1e-4);
+  for (const auto& t : s.trials) {
+    EXPECT_LT(t.rms, 1e-4);
+    EXPECT_LT(t.translation_error_mm.norm(), 1e-4);
+    EXPECT_LT(t.rotation_error_deg.cwiseAbs().maxCoeff(), 1e-4);
+    EXPECT_LT(t.tre_mm[0], 1e-4);
+  }
+}
+
+TEST(Icp, RecoversAKnownOffsetWithADensePattern) {
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto model_points = cap_pattern(q, 300, -30.0);
+  // The points as a camera sees them: model_from_camera = offset (3 mm, 3°).
+  const Eigen::Isometry3d offset = make_isometry(Vector3d(3, 0, 0), Vector3d(0, 0, deg_to_rad(3.0)));
+  std::vector<Vector3d> camera;
+  for (const auto& m : model_points) camera.push_back(offset.inverse() * m);
+  const IcpResult r = icp(q, camera);
+  EXPECT_TRUE(r.converged);
+  const Eigen::Isometry3d err = offset.inverse() * r.transformation;
+  EXPECT_LT(err.translation().norm(), 0.01);
+  EXPECT_LT(rotation_error_deg(err), 0.01);
+  EXPECT_LT(r.rms, 0.01);
+  // Plain point-to-point ICP (Fig. 4-1 without acceleration) heads to the same pose, slower.
+  IcpCriteria plain;
+  plain.accelerate = false;
+  plain.max_iterations = 2000;
+  const IcpResult p = icp(q, camera, Eigen::Isometry3d::Identity(), plain);
+  EXPECT_GT(p.iterations, r.iterations);
+  EXPECT_LT((offset.inverse() * p.transformation).translation().norm(), 0.05);
+}
+
+TEST(Icp, PerturbationEscapesALocalMinimum) {
+  // Two hills: the pattern is sampled on hill A (at the origin); hill B (at (10, 10)) is wider
+  // and lower. Starting over hill B, a single ICP settles there with a residual; the start
+  // shifted by (−δ, −δ) lands on hill A and reaches RMS ≈ 0.
+  auto h = [](double x, double y) {
+    return 6.0 * std::exp(-(x * x) / (2 * 3.0 * 3.0) - (y * y) / (2 * 2.2 * 2.2)) +
+           5.0 * std::exp(-((x - 10) * (x - 10) + (y - 10) * (y - 10)) / (2 * 3.6 * 3.6));
+  };
+  const auto field = test::make_height_field(h, -15, 25, -15, 25, 200);
+  const spatial::PointMeshQuery q(field);
+  std::vector<Vector3d> pattern;
+  for (double x = -6; x <= 6; x += 1.5)
+    for (double y = -6; y <= 6; y += 1.5)
+      if (x * x + y * y <= 36) pattern.push_back(q.closest_point(Vector3d(x, y, h(x, y))).point);
+  // Camera points = the pattern; the start puts them over hill B.
+  Eigen::Isometry3d start = Eigen::Isometry3d::Identity();
+  start.translation() = Vector3d(10.6, 9.5, 0.0);
+  const IcpResult single = icp(q, pattern, start);
+  EXPECT_GT(single.rms, 0.05) << "the single start should be trapped on hill B";
+  EXPECT_GT(single.transformation.translation().head<2>().norm(), 5.0);
+  IcpWorkspace ws;
+  const PerturbedIcpResult multi = icp_with_perturbations(q, pattern, start, {10.0, 5.0}, {}, ws);
+  EXPECT_LT(multi.best.rms, 1e-3) << multi.best.iterations << " " << multi.best.converged << "\n" << multi.best.transformation.matrix();
+  EXPECT_NE(multi.best_start, 0);
+  EXPECT_LT(multi.best.transformation.translation().norm(), 0.05);
+}
+
+TEST(Simulation, IdenticalResultsForOneAndTwoThreads) {
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto pattern = cap_pattern(q, 20);
+  SimulationParameters p;
+  p.monte_carlo = 12;
+  p.seed = 99;
+  p.initial.translation_mm = 1.0;
+  p.initial.rotation_deg = 1.0;
+  const std::vector<Vector3d> targets = {Vector3d(0, 0, 30), Vector3d(20, 0, 10)};
+  SimulationSummary one, two;
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    one = run_simulation(q, pattern, targets, p);
+  }
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+    two = run_simulation(q, pattern, targets, p);
+  }
+  ASSERT_EQ(one.trials.size(), two.trials.size());
+  for (std::size_t i = 0; i < one.trials.size(); ++i) {
+    EXPECT_EQ(one.trials[i].transformation.matrix(), two.trials[i].transformation.matrix());
+    EXPECT_EQ(one.trials[i].rms, two.trials[i].rms);
+  }
+  EXPECT_EQ(one.accuracy_rms_mm, two.accuracy_rms_mm);
+  EXPECT_EQ(one.translation_mm.all_2sd, two.translation_mm.all_2sd);
+  // Another seed gives other draws.
+  p.seed = 100;
+  EXPECT_NE(run_simulation(q, pattern, targets, p).accuracy_rms_mm, one.accuracy_rms_mm);
+}
+
+TEST(Simulation, NoiseRaisesRmsToTheCombinedNoiseLevel) {
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto pattern = cap_pattern(q, 40);
+  SimulationParameters p;
+  p.monte_carlo = 40;
+  p.noise = {0.0, 0.5, 0.3, 0.25};
+  const SimulationSummary s = run_simulation(q, pattern, {}, p);
+  // Registration absorbs 6 of the 3n degrees of freedom, and only the normal component of the
+  // noise is residual: RMS ≈ combined noise per axis (eq. 4-1) ≈ 0.63 mm, a bit lower.
+  EXPECT_GT(s.accuracy_rms_mm, 0.4);
+  EXPECT_LT(s.accuracy_rms_mm, 0.7);
+  EXPECT_GT(s.translation_mm.all_2sd, 0.0);
+  EXPECT_NEAR(p.noise.combined_mm(), std::sqrt(0.25 + 0.09 + 0.0625), 1e-12);
+}
+
+TEST(Simulation, SummaryStatisticsByHand) {
+  std::vector<RegistrationTrial> trials(3);
+  const double tx[3] = {1, 2, 6};
+  for (int i = 0; i < 3; ++i) {
+    trials[(std::size_t)i].rms = i + 1.0;
+    trials[(std::size_t)i].translation_error_mm = Vector3d(tx[i], 0, 0);
+    trials[(std::size_t)i].tre_mm = {double(i), double(10 + i)};
+  }
+  const SimulationSummary s = summarise(trials);
+  EXPECT_DOUBLE_EQ(s.accuracy_rms_mm, 2.0);
+  // x: mean 3, SD sqrt((4+1+9)/2) = sqrt(7).
+  EXPECT_NEAR(s.translation_mm.axis_2sd.x(), 2 * std::sqrt(7.0), 1e-12);
+  EXPECT_EQ(s.translation_mm.axis_2sd.y(), 0.0);
+  // Pooled nine values {1,2,6,0×6}: mean 1, SS = 0+1+25+6 = 32, SD = sqrt(32/8) = 2.
+  EXPECT_NEAR(s.translation_mm.all_2sd, 4.0, 1e-12);
+  EXPECT_NEAR(s.tre_mm.mean, 6.0, 1e-12);
+  EXPECT_DOUBLE_EQ(s.tre_mm.max, 12.0);
+  // p95 of {0,1,2,10,11,12}: position 4.75 → 11 + 0.75.
+  EXPECT_NEAR(s.tre_mm.p95, 11.75, 1e-12);
+}
+
+TEST(Simulation, PerturbationStartsFollowTable4_1) {
+  const auto s = perturbation_starts({5.0, 5.0}, Vector3d(1, 2, 3));
+  ASSERT_EQ(s.size(), 9u);
+  EXPECT_TRUE(s[0].matrix().isIdentity(1e-15));
+  // Perturbation 1: −δ, −δ, +θ about z through the centre: the centre moves by (−5, −5, 0).
+  EXPECT_LT((s[1] * Vector3d(1, 2, 3) - Vector3d(-4, -3, 3)).norm(), 1e-12);
+  EXPECT_NEAR(rad_to_deg(matrix_to_euler_xyz(s[1].linear()).z()), 5.0, 1e-12);
+  EXPECT_NEAR(rad_to_deg(matrix_to_euler_xyz(s[8].linear()).z()), -5.0, 1e-12);
+  EXPECT_LT((s[8] * Vector3d(1, 2, 3) - Vector3d(6, 7, 3)).norm(), 1e-12);
+}
+
+TEST(Simulation, DegeneratePatternsAreRefused) {
+  const spatial::PointMeshQuery q(sphere_mesh());
+  SimulationParameters p;
+  p.monte_carlo = 1;
+  const std::vector<Vector3d> line = {{0, 0, 25}, {1, 1, 25}, {2, 2, 25}, {3, 3, 25}};
+  const std::vector<Vector3d> two = {{0, 0, 25}, {1, 1, 25}};
+  for (const auto* pat : {&line, &two}) {
+    try {
+      run_simulation(q, *pat, {}, p, "line.csv");
+      FAIL();
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_EQ(what.rfind("line.csv: ", 0), 0u) << what;
+      EXPECT_TRUE(what.find("collinear") != std::string::npos || what.find("at least 3") != std::string::npos) << what;
+    }
+  }
+}
+
+}  // namespace
