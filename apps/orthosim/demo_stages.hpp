@@ -1,0 +1,47 @@
+#pragma once
+// The demo's stages (demo_stages.cpp) and the runner they use (demo_command.cpp).
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace orthosim::cli {
+
+class DemoRun {
+ public:
+  DemoRun(std::filesystem::path staging, bool quick, std::uint64_t seed);
+  /// Runs one stage: a progress line on stderr at start and end; its JSON goes into the summary.
+  void stage(const std::string& name, const std::string& description, const std::function<nlohmann::json()>& body);
+  /// Runs `orthosim args…` as a child; returns its stdout; throws with its last error line.
+  std::string run(const std::vector<std::string>& args) const;
+  void progress(const std::string& what) const;
+  nlohmann::json read_json(const std::filesystem::path& relative) const;
+  /// Path of `relative` inside the output directory being built.
+  std::string path(const std::string& relative) const { return (staging_ / relative).string(); }
+  bool quick() const { return quick_; }
+  std::string seed() const { return std::to_string(seed_); }
+  double elapsed_s() const;
+  const nlohmann::json& summary() const { return summary_; }
+  const nlohmann::json& timings() const { return timings_; }
+
+ private:
+  std::filesystem::path staging_;
+  bool quick_;
+  std::uint64_t seed_;
+  std::chrono::steady_clock::time_point start_;
+  std::string stage_ = "demo";
+  nlohmann::json summary_ = nlohmann::json::object();
+  nlohmann::json timings_ = nlohmann::json::array();
+};
+
+/// All stages, in order.
+void run_demo_stages(DemoRun& run);
+
+/// The final summary printed on stdout (plain text tables).
+std::string format_demo_summary(const nlohmann::json& summary);
+
+}  // namespace orthosim::cli
