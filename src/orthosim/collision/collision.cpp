@@ -203,6 +203,23 @@ struct PairTest {
   }
 };
 
+/// True when the plane of one triangle separates it from the other by at least `margin`: then
+/// their distance is ≥ margin (the far triangle lies wholly beyond a parallel plane). Six dot
+/// products that spare most leaf pairs the full triangle–triangle distance.
+bool separated_by_a_plane(const Eigen::Vector3d& a0, const Eigen::Vector3d& a1, const Eigen::Vector3d& a2,
+                          const Eigen::Vector3d& b0, const Eigen::Vector3d& b1, const Eigen::Vector3d& b2,
+                          double margin) {
+  auto beyond = [margin](const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, const Eigen::Vector3d& p2,
+                         const Eigen::Vector3d& q0, const Eigen::Vector3d& q1, const Eigen::Vector3d& q2) {
+    const Eigen::Vector3d n = (p1 - p0).cross(p2 - p0);
+    const double m = margin * n.norm();
+    if (!(m > 0) && margin > 0) return false;  // degenerate triangle: no plane
+    const double s0 = n.dot(q0 - p0), s1 = n.dot(q1 - p0), s2 = n.dot(q2 - p0);
+    return (s0 >= m && s1 >= m && s2 >= m) || (s0 <= -m && s1 <= -m && s2 <= -m);
+  };
+  return beyond(a0, a1, a2, b0, b1, b2) || beyond(b0, b1, b2, a0, a1, a2);
+}
+
 bool descend_pelvis(const SphereNode& a, const SphereNode& b, DescentOrder order) {
   if (a.is_leaf()) return false;
   if (b.is_leaf()) return true;
@@ -301,6 +318,7 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
     const Eigen::Vector3d b2 = pose.apply(fm.corner(ft, 2));
     bool hit = false;
     if (exact) {
+      if (thr > 0 && separated_by_a_plane(a0, a1, a2, b0, b1, b2, thr)) return false;
       const auto td = geometry::triangle_distance(a0, a1, a2, b0, b1, b2);
       if (td.intersecting) {
         result.penetrating = result.touching = true;
@@ -419,24 +437,39 @@ DistanceResult distance(const Body& pelvis, const Body& femur, const Eigen::Isom
   struct Item {
     std::uint32_t p, f;
     double lb;
+    bool operator<(const Item& o) const { return lb > o.lb; }  // min-heap on the bound
   };
-  std::vector<Item> stack;
-  std::vector<Item> kids;
+  // Best first: the pair with the smallest lower bound is expanded next, so the search ends
+  // as soon as no pending pair can beat the best distance found (within the tolerance).
+  std::vector<Item> heap;
+  heap.reserve(1024);
   ++out.stats.node_pairs_tested;
-  stack.push_back({0, 0, test.lower_bound(0, 0)});
-  while (!stack.empty()) {
-    const Item it = stack.back();
-    stack.pop_back();
-    if (it.lb >= best - tol) continue;
+  heap.push_back({0, 0, test.lower_bound(0, 0)});
+  auto push = [&](std::uint32_t p, std::uint32_t f) {
+    ++out.stats.node_pairs_tested;
+    const double lb = test.lower_bound(p, f);
+    if (lb < best - tol) {
+      heap.push_back({p, f, lb});
+      std::push_heap(heap.begin(), heap.end());
+    }
+  };
+  while (!heap.empty()) {
+    std::pop_heap(heap.begin(), heap.end());
+    const Item it = heap.back();
+    heap.pop_back();
+    if (it.lb >= best - tol) break;
     const SphereNode& a = pn[it.p];
     const SphereNode& b = fn[it.f];
     if (a.is_leaf() && b.is_leaf()) {
       ++out.stats.leaf_pairs;
       const auto pt = static_cast<std::size_t>(a.first);
       const auto ft = static_cast<std::size_t>(b.first);
-      const auto td = geometry::triangle_distance(pm.corner(pt, 0), pm.corner(pt, 1), pm.corner(pt, 2),
-                                                  pose.apply(fm.corner(ft, 0)), pose.apply(fm.corner(ft, 1)),
-                                                  pose.apply(fm.corner(ft, 2)));
+      const Eigen::Vector3d b0 = pose.apply(fm.corner(ft, 0)), b1 = pose.apply(fm.corner(ft, 1)),
+                            b2 = pose.apply(fm.corner(ft, 2));
+      if (std::isfinite(best) &&
+          separated_by_a_plane(pm.corner(pt, 0), pm.corner(pt, 1), pm.corner(pt, 2), b0, b1, b2, best - tol))
+        continue;
+      const auto td = geometry::triangle_distance(pm.corner(pt, 0), pm.corner(pt, 1), pm.corner(pt, 2), b0, b1, b2);
       if (td.distance < best) {
         best = td.distance;
         out.distance_mm = td.distance;
@@ -449,23 +482,11 @@ DistanceResult distance(const Body& pelvis, const Body& femur, const Eigen::Isom
       }
       continue;
     }
-    kids.clear();
     if (descend_pelvis(a, b, DescentOrder::larger_first)) {
-      for (std::uint32_t c = a.first; c < a.first + a.count; ++c) {
-        ++out.stats.node_pairs_tested;
-        const double lb = test.lower_bound(c, it.f);
-        if (lb < best - tol) kids.push_back({c, it.f, lb});
-      }
+      for (std::uint32_t c = a.first; c < a.first + a.count; ++c) push(c, it.f);
     } else {
-      for (std::uint32_t c = b.first; c < b.first + b.count; ++c) {
-        ++out.stats.node_pairs_tested;
-        const double lb = test.lower_bound(it.p, c);
-        if (lb < best - tol) kids.push_back({it.p, c, lb});
-      }
+      for (std::uint32_t c = b.first; c < b.first + b.count; ++c) push(it.p, c);
     }
-    // Most promising pair on top: it tightens `best` soonest.
-    std::sort(kids.begin(), kids.end(), [](const Item& x, const Item& y) { return x.lb > y.lb; });
-    stack.insert(stack.end(), kids.begin(), kids.end());
   }
   return out;
 }

@@ -1,0 +1,355 @@
+// Impingement detection benchmark (issue 4): our bounding-sphere engine against FCL 0.7
+// (BVHModel<OBBRSS>) on the same meshes and poses, in the same run.
+//
+// Fixture: a ball-and-socket phantom of ≈ 81.7k (socket) + 67.7k (head and neck) facets with a
+// 1.5 mm joint space — concentric joint surfaces, the worst case for generic hierarchies
+// (DESIGN.md, Measured facts) — and, when it is in main, the default hip phantom.
+//
+// Benchmarks: hierarchy build for both bones; per-query collide and distance at a separated
+// (neutral), a touching (0 < d < 0.1 mm) and a penetrating pose; the six-movement sweep in 1°
+// steps about the joint centre with the 0.1 mm touching threshold (stop at the first
+// impingement, as the ROM search does). FCL has no touching threshold: its sweep is run with
+// collide (penetration only) and with distance (d < 0.1 mm, the dissertation's semantics).
+// Counters `fcl_over_ours` give the ratio of FCL's time to ours measured in this run.
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <string>
+
+#include <fcl/fcl.h>
+
+#include "orthosim/collision/collision.hpp"
+#include "orthosim/mesh/primitives.hpp"
+
+namespace {
+
+using orthosim::mesh::TriangleMesh;
+using V = Eigen::Vector3d;
+using Iso = Eigen::Isometry3d;
+namespace oc = orthosim::collision;
+
+constexpr double kHeadRadius = 24.0;
+constexpr double kJointSpace = 1.5;
+constexpr double kThreshold = 0.1;
+
+/// Open tube (radius r) along −z from z0 down to z1 with a flat end cap; rings ≈ 1 mm apart so
+/// that no triangle is long (§5.2: edges < 4 mm keep the bounding spheres alike).
+void append_neck(TriangleMesh& m, double r, double z0, double z1, int segments) {
+  const int rings = static_cast<int>(std::ceil((z0 - z1) / 1.0));
+  const auto base = static_cast<std::int32_t>(m.vertices.size());
+  for (int i = 0; i <= rings; ++i) {
+    const double z = z0 + (z1 - z0) * i / rings;
+    for (int j = 0; j < segments; ++j) {
+      const double a = 2 * M_PI * j / segments;
+      m.vertices.emplace_back(r * std::cos(a), r * std::sin(a), z);
+    }
+  }
+  auto id = [&](int i, int j) { return base + i * segments + (j % segments); };
+  for (int i = 0; i < rings; ++i)
+    for (int j = 0; j < segments; ++j) {
+      // Outward (radial) normals: counter-clockwise seen from outside the tube.
+      m.triangles.push_back({id(i, j), id(i + 1, j), id(i + 1, j + 1)});
+      m.triangles.push_back({id(i, j), id(i + 1, j + 1), id(i, j + 1)});
+    }
+  const auto centre = static_cast<std::int32_t>(m.vertices.size());
+  m.vertices.emplace_back(0, 0, z1);
+  for (int j = 0; j < segments; ++j) m.triangles.push_back({id(rings, j + 1), id(rings, j), centre});
+}
+
+struct Fixture {
+  TriangleMesh pelvis, femur;
+  std::shared_ptr<const oc::Body> p, f;
+  std::shared_ptr<fcl::BVHModel<fcl::OBBRSSd>> fp, ff;
+  Iso separated, touching, penetrating;
+  std::vector<std::vector<Iso>> movements;  // pose sequences, 1° apart
+};
+
+std::shared_ptr<fcl::BVHModel<fcl::OBBRSSd>> make_fcl(const TriangleMesh& m) {
+  auto model = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
+  std::vector<fcl::Vector3d> pts(m.vertices.begin(), m.vertices.end());
+  std::vector<fcl::Triangle> tris;
+  tris.reserve(m.triangle_count());
+  for (const auto& t : m.triangles)
+    tris.emplace_back(static_cast<std::size_t>(t[0]), static_cast<std::size_t>(t[1]), static_cast<std::size_t>(t[2]));
+  model->beginModel(static_cast<int>(tris.size()), static_cast<int>(pts.size()));
+  model->addSubModel(pts, tris);
+  model->endModel();
+  return model;
+}
+
+oc::BodyOptions body_options() {
+  oc::BodyOptions o;
+  o.rotation_centre = V::Zero();  // the joint centre, in both bones' frames
+  return o;
+}
+
+Iso rot(const V& axis, double deg) {
+  Iso t = Iso::Identity();
+  t.linear() = Eigen::AngleAxisd(deg * M_PI / 180, axis).toRotationMatrix();
+  return t;
+}
+
+const Fixture& ball_and_socket() {
+  static const Fixture fx = [] {
+    Fixture x;
+    // Socket: hemispherical cup (θ ≤ 90° from +z, opening towards −z), inner radius = head +
+    // joint space. resolution 286 → 81.7k facets.
+    x.pelvis = orthosim::mesh::make_spherical_shell(V::Zero(), kHeadRadius + kJointSpace, kHeadRadius + kJointSpace + 4,
+                                                     286, 90.0);
+    // Femur: head (UV sphere) and a neck of radius 10 along −z.
+    x.femur = orthosim::mesh::make_uv_sphere(V::Zero(), kHeadRadius, 170, 140);
+    append_neck(x.femur, 10.0, -std::sqrt(kHeadRadius * kHeadRadius - 100.0) + 0.5, -75.0, 132);
+    x.p = oc::make_body(x.pelvis, body_options());
+    x.f = oc::make_body(x.femur, body_options());
+    x.fp = make_fcl(x.pelvis);
+    x.ff = make_fcl(x.femur);
+    // Six movements about the joint centre (pelvis X, Y, Z): flexion/extension (±X),
+    // abduction/adduction (±Y), external/internal rotation (±Z) in 45° of flexion; 1° steps up
+    // to 120° or the first impingement. The neck meets the rim at ≈ 60° of swing.
+    const std::vector<std::pair<V, double>> swings = {{V::UnitX(), 1}, {V::UnitX(), -1}, {V::UnitY(), 1}, {V::UnitY(), -1}};
+    oc::CollisionRequest rq;
+    rq.stop_at_first = true;
+    auto impinging = [&](const Iso& pose) { return oc::collide(*x.p, *x.f, pose, rq).impinging; };
+    auto movement = [&](auto pose_of) {
+      std::vector<Iso> poses;
+      for (int a = 1; a <= 120; ++a) {
+        poses.push_back(pose_of(a));
+        if (impinging(poses.back())) break;
+      }
+      return poses;
+    };
+    for (const auto& [axis, sign] : swings) x.movements.push_back(movement([&](int a) { return rot(axis, sign * a); }));
+    for (double sign : {1.0, -1.0})
+      x.movements.push_back(movement([&](int a) { return Iso(rot(V::UnitZ(), sign * a) * rot(V::UnitX(), 45)); }));
+    // Poses: neutral (1.5 mm everywhere on the head), touching (bisection on flexion for
+    // 0 < d < 0.1 mm), penetrating (2° past the first contact).
+    x.separated = Iso::Identity();
+    double lo = 0, hi = static_cast<double>(x.movements[0].size());
+    for (int it = 0; it < 60; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      const double d = oc::distance(*x.p, *x.f, rot(V::UnitX(), mid)).distance_mm;
+      if (d > 0.05) lo = mid; else hi = mid;
+      if (d > 0.02 && d < 0.08) break;
+    }
+    x.touching = rot(V::UnitX(), lo);
+    x.penetrating = rot(V::UnitX(), hi + 2.0);
+    return x;
+  }();
+  return fx;
+}
+
+/// Our time per iteration for a label, so that FCL's benchmark can print the ratio.
+std::map<std::string, double>& ours() {
+  static std::map<std::string, double> m;
+  return m;
+}
+
+double seconds_per_iteration(const std::chrono::steady_clock::duration& total, benchmark::IterationCount n) {
+  return std::chrono::duration<double>(total).count() / static_cast<double>(n);
+}
+
+fcl::Transform3d to_fcl(const Iso& t) {
+  fcl::Transform3d x = fcl::Transform3d::Identity();
+  x.linear() = t.linear();
+  x.translation() = t.translation();
+  return x;
+}
+
+// ---------------- build ----------------
+
+void BM_Build_Ours(benchmark::State& state) {
+  const Fixture& fx = ball_and_socket();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::size_t bytes = 0;
+  for (auto _ : state) {
+    auto p = oc::make_body(fx.pelvis, body_options());
+    auto f = oc::make_body(fx.femur, body_options());
+    bytes = p->tree().memory_bytes() + f->tree().memory_bytes();
+    benchmark::DoNotOptimize(p);
+  }
+  ours()["build"] = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  const double facets = static_cast<double>(fx.pelvis.triangle_count() + fx.femur.triangle_count());
+  state.counters["facets"] = facets;
+  state.counters["tree_bytes_per_facet"] = static_cast<double>(bytes) / facets;
+  const auto& lv = fx.p->tree().nodes_per_level();
+  for (std::size_t i = 0; i < lv.size(); ++i) state.counters["pelvis_level" + std::to_string(i)] = static_cast<double>(lv[i]);
+}
+
+void BM_Build_FCL(benchmark::State& state) {
+  const Fixture& fx = ball_and_socket();
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    auto p = make_fcl(fx.pelvis);
+    auto f = make_fcl(fx.femur);
+    benchmark::DoNotOptimize(p);
+  }
+  const double t = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  state.counters["fcl_over_ours"] = t / ours()["build"];
+}
+
+// ---------------- single queries ----------------
+
+const Iso& pose_of(const Fixture& fx, int which) {
+  return which == 0 ? fx.separated : which == 1 ? fx.touching : fx.penetrating;
+}
+const char* pose_name(int which) { return which == 0 ? "separated" : which == 1 ? "touching" : "penetrating"; }
+
+void BM_Collide_Ours(benchmark::State& state) {
+  const Fixture& fx = ball_and_socket();
+  const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
+  oc::CollisionRequest rq;  // exact, 0.1 mm, all leaf pairs (no early stop)
+  oc::CollisionResult r;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    r = oc::collide(*fx.p, *fx.f, pose, rq);
+    benchmark::DoNotOptimize(r);
+  }
+  ours()[std::string("collide_") + pose_name(static_cast<int>(state.range(0)))] =
+      seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  state.counters["impinging"] = r.impinging;
+  state.counters["node_pairs"] = static_cast<double>(r.stats.node_pairs_tested);
+  state.counters["leaf_pairs"] = static_cast<double>(r.stats.leaf_pairs);
+  state.SetLabel(pose_name(static_cast<int>(state.range(0))));
+}
+
+void BM_Collide_FCL(benchmark::State& state) {
+  const Fixture& fx = ball_and_socket();
+  const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
+  fcl::CollisionObjectd a(fx.fp, fcl::Transform3d::Identity());
+  fcl::CollisionObjectd b(fx.ff, to_fcl(pose));
+  bool hit = false;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    fcl::CollisionRequestd rq;
+    fcl::CollisionResultd rs;
+    fcl::collide(&a, &b, rq, rs);
+    hit = rs.isCollision();
+    benchmark::DoNotOptimize(hit);
+  }
+  const double t = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  state.counters["colliding"] = hit;
+  state.counters["fcl_over_ours"] = t / ours()[std::string("collide_") + pose_name(static_cast<int>(state.range(0)))];
+  state.SetLabel(pose_name(static_cast<int>(state.range(0))));
+}
+
+void BM_Distance_Ours(benchmark::State& state) {
+  const Fixture& fx = ball_and_socket();
+  const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
+  oc::DistanceResult r;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    r = oc::distance(*fx.p, *fx.f, pose);
+    benchmark::DoNotOptimize(r);
+  }
+  ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0)))] =
+      seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  state.counters["distance_mm"] = r.distance_mm;
+  state.counters["node_pairs"] = static_cast<double>(r.stats.node_pairs_tested);
+  state.SetLabel(pose_name(static_cast<int>(state.range(0))));
+}
+
+void BM_Distance_FCL(benchmark::State& state) {
+  const Fixture& fx = ball_and_socket();
+  const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
+  fcl::CollisionObjectd a(fx.fp, fcl::Transform3d::Identity());
+  fcl::CollisionObjectd b(fx.ff, to_fcl(pose));
+  double d = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    fcl::DistanceRequestd rq;
+    fcl::DistanceResultd rs;
+    fcl::distance(&a, &b, rq, rs);
+    d = rs.min_distance;
+    benchmark::DoNotOptimize(d);
+  }
+  const double t = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  state.counters["distance_mm"] = d;
+  state.counters["fcl_over_ours"] = t / ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0)))];
+  state.SetLabel(pose_name(static_cast<int>(state.range(0))));
+}
+
+// ---------------- six-movement sweep ----------------
+
+void BM_Sweep_Ours(benchmark::State& state) {
+  const Fixture& fx = ball_and_socket();
+  oc::CollisionRequest rq;
+  rq.stop_at_first = true;
+  std::size_t poses = 0, impinged = 0;
+  std::uint64_t pairs = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    poses = impinged = 0;
+    pairs = 0;
+    for (const auto& mv : fx.movements)
+      for (const Iso& pose : mv) {
+        ++poses;
+        const auto r = oc::collide(*fx.p, *fx.f, pose, rq);
+        pairs += r.stats.node_pairs_tested;
+        if (r.impinging) {
+          ++impinged;
+          break;
+        }
+      }
+  }
+  ours()["sweep"] = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  state.counters["poses"] = static_cast<double>(poses);
+  state.counters["impingements"] = static_cast<double>(impinged);
+  state.counters["node_pairs_per_pose"] = static_cast<double>(pairs) / static_cast<double>(poses);
+  std::string angles;
+  for (const auto& mv : fx.movements) angles += std::to_string(mv.size()) + " ";
+  state.SetLabel("last angle per movement: " + angles);
+}
+
+void BM_Sweep_FCL(benchmark::State& state) {
+  const Fixture& fx = ball_and_socket();
+  const bool use_distance = state.range(0) != 0;
+  fcl::CollisionObjectd a(fx.fp, fcl::Transform3d::Identity());
+  std::size_t poses = 0, impinged = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    poses = impinged = 0;
+    for (const auto& mv : fx.movements)
+      for (const Iso& pose : mv) {
+        ++poses;
+        fcl::CollisionObjectd b(fx.ff, to_fcl(pose));
+        bool hit;
+        if (use_distance) {
+          fcl::DistanceRequestd rq;
+          fcl::DistanceResultd rs;
+          fcl::distance(&a, &b, rq, rs);
+          hit = rs.min_distance < kThreshold;
+        } else {
+          fcl::CollisionRequestd rq;
+          fcl::CollisionResultd rs;
+          fcl::collide(&a, &b, rq, rs);
+          hit = rs.isCollision();
+        }
+        if (hit) {
+          ++impinged;
+          break;
+        }
+      }
+  }
+  const double t = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  state.counters["poses"] = static_cast<double>(poses);
+  state.counters["impingements"] = static_cast<double>(impinged);
+  state.counters["fcl_over_ours"] = t / ours()["sweep"];
+  state.SetLabel(use_distance ? "distance < 0.1 mm (touching semantics)" : "collide (penetration only)");
+}
+
+}  // namespace
+
+BENCHMARK(BM_Build_Ours)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Build_FCL)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_Collide_Ours)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Collide_FCL)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Distance_Ours)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Distance_FCL)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond)->Iterations(5);
+BENCHMARK(BM_Sweep_Ours)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Sweep_FCL)->Arg(0)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Sweep_FCL)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+BENCHMARK_MAIN();
