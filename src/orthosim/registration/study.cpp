@@ -1,0 +1,234 @@
+#include "orthosim/registration/study.hpp"
+
+#include <cmath>
+#include <sstream>
+
+#include <fmt/format.h>
+
+#include "orthosim/core/error.hpp"
+
+namespace orthosim::registration {
+
+namespace {
+double number(const nlohmann::json& j, const char* key, const std::string& source) {
+  const auto& v = j.at(key);
+  if (!v.is_number()) throw InputError(source, std::string("\"") + key + "\" must be a number");
+  const double x = v.get<double>();
+  if (!std::isfinite(x)) throw InputError(source, std::string("\"") + key + "\" must be finite");
+  return x;
+}
+
+double non_negative(const nlohmann::json& j, const char* key, const std::string& source) {
+  const double x = number(j, key, source);
+  if (x < 0) throw InputError(source, std::string("\"") + key + "\" must be ≥ 0");
+  return x;
+}
+
+std::vector<Region> parse_regions(const nlohmann::json& j, const std::string& source) {
+  std::vector<Region> out;
+  if (j.is_string()) {
+    std::stringstream s(j.get<std::string>());
+    std::string item;
+    while (std::getline(s, item, ',')) out.push_back(parse_region(item, source));
+  } else if (j.is_array()) {
+    for (const auto& r : j) {
+      if (!r.is_string()) throw InputError(source, "\"regions\" must hold names");
+      out.push_back(parse_region(r.get<std::string>(), source));
+    }
+  } else {
+    throw InputError(source, "\"regions\" must be a list of names or \"direct,lateral\"");
+  }
+  if (out.empty()) throw InputError(source, "\"regions\" is empty");
+  return out;
+}
+}  // namespace
+
+std::pair<double, double> parse_range(const std::string& text, const std::string& source) {
+  const auto colon = text.find(':');
+  try {
+    if (colon == std::string::npos) throw std::invalid_argument("no colon");
+    std::size_t a_used = 0, b_used = 0;
+    const std::string a_text = text.substr(0, colon), b_text = text.substr(colon + 1);
+    const double a = std::stod(a_text, &a_used);
+    const double b = std::stod(b_text, &b_used);
+    if (a_used != a_text.size() || b_used != b_text.size() || !(a < b)) throw std::invalid_argument("order");
+    return {a, b};
+  } catch (const std::exception&) {
+    throw InputError(source, "expected lower:upper with lower < upper (mm), got '" + text + "'");
+  }
+}
+
+void apply_parameters(const nlohmann::json& j, SimulationParameters& p, const std::string& source) {
+  if (!j.is_object()) throw InputError(source, "parameters must be a JSON object");
+  if (j.contains("point_variation")) p.noise.point_variation_mm = non_negative(j, "point_variation", source);
+  if (j.contains("human")) p.noise.human_mm = non_negative(j, "human", source);
+  if (j.contains("segmentation")) p.noise.segmentation_mm = non_negative(j, "segmentation", source);
+  if (j.contains("tracking")) p.noise.tracking_mm = non_negative(j, "tracking", source);
+  if (j.contains("init_trans")) p.initial.translation_mm = non_negative(j, "init_trans", source);
+  if (j.contains("init_rot")) p.initial.rotation_deg = non_negative(j, "init_rot", source);
+  if (j.contains("delta")) p.perturbation.delta_mm = non_negative(j, "delta", source);
+  if (j.contains("theta")) p.perturbation.theta_deg = non_negative(j, "theta", source);
+  if (j.contains("mc")) {
+    const double mc = number(j, "mc", source);
+    if (mc < 1 || mc != std::floor(mc)) throw InputError(source, "\"mc\" must be a whole number ≥ 1");
+    p.monte_carlo = static_cast<int>(mc);
+  }
+  if (j.contains("seed")) {
+    if (!j.at("seed").is_number_unsigned()) throw InputError(source, "\"seed\" must be a non-negative integer");
+    p.seed = j.at("seed").get<std::uint64_t>();
+  }
+  if (j.contains("icp_max_iterations")) {
+    const double n = number(j, "icp_max_iterations", source);
+    if (n < 1) throw InputError(source, "\"icp_max_iterations\" must be ≥ 1");
+    p.criteria.max_iterations = static_cast<int>(n);
+  }
+  if (j.contains("icp_rms_change")) p.criteria.rms_change_mm = non_negative(j, "icp_rms_change", source);
+  if (j.contains("accelerate")) {
+    if (!j.at("accelerate").is_boolean()) throw InputError(source, "\"accelerate\" must be true or false");
+    p.criteria.accelerate = j.at("accelerate").get<bool>();
+  }
+}
+
+StudyConfig parse_study_config(const nlohmann::json& j, const std::filesystem::path& base, const std::string& source) {
+  if (!j.is_object()) throw InputError(source, "study config must be a JSON object");
+  StudyConfig c;
+  auto path_of = [&](const char* key) {
+    if (!j.at(key).is_string()) throw InputError(source, std::string("\"") + key + "\" must be a path");
+    const std::filesystem::path p = j.at(key).get<std::string>();
+    return p.is_absolute() ? p : base / p;
+  };
+  if (j.contains("model")) {
+    if (!j.at("model").is_string()) throw InputError(source, "\"model\" must be a path or \"builtin:femur\"");
+    c.model = j.at("model").get<std::string>();
+    if (c.model.rfind("builtin:", 0) != 0 && !std::filesystem::path(c.model).is_absolute()) {
+      c.model = (base / c.model).string();
+    }
+  }
+  if (j.contains("landmarks")) c.landmarks = path_of("landmarks");
+  if (j.contains("targets")) c.targets = path_of("targets");
+  if (j.contains("roi_z")) {
+    const auto& r = j.at("roi_z");
+    if (!r.is_array() || r.size() != 2 || !r[0].is_number() || !r[1].is_number() ||
+        !(r[0].get<double>() < r[1].get<double>())) {
+      throw InputError(source, "\"roi_z\" must be [lower, upper] with lower < upper (mm)");
+    }
+    c.roi_z = std::make_pair(r[0].get<double>(), r[1].get<double>());
+  }
+  SimulationParameters defaults;
+  defaults.seed = 2026;
+  std::uint64_t pattern_seed = 1;
+  if (j.contains("defaults")) {
+    apply_parameters(j.at("defaults"), defaults, source + ": defaults");
+    if (j.at("defaults").contains("pattern_seed")) pattern_seed = j.at("defaults").at("pattern_seed").get<std::uint64_t>();
+  }
+  if (!j.contains("experiments") || !j.at("experiments").is_array() || j.at("experiments").empty()) {
+    throw InputError(source, "\"experiments\" must be a non-empty list");
+  }
+  int index = 0;
+  for (const auto& e : j.at("experiments")) {
+    ++index;
+    const std::string where = source + ": experiment " + std::to_string(index);
+    if (!e.is_object()) throw InputError(where, "must be a JSON object");
+    StudyExperiment x;
+    x.parameters = defaults;
+    x.pattern_seed = pattern_seed;
+    x.group = e.value("group", std::string("study"));
+    x.name = e.value("name", "experiment " + std::to_string(index));
+    if (e.contains("pattern")) {
+      if (!e.at("pattern").is_string()) throw InputError(where, "\"pattern\" must be a path");
+      const std::filesystem::path p = e.at("pattern").get<std::string>();
+      x.pattern_file = p.is_absolute() ? p : base / p;
+    } else {
+      if (!e.contains("regions")) throw InputError(where, "needs \"pattern\" or \"regions\"");
+      x.regions = parse_regions(e.at("regions"), where);
+      if (e.contains("points")) {
+        const double n = number(e, "points", where);
+        if (n < 3 || n != std::floor(n)) throw InputError(where, "\"points\" must be a whole number ≥ 3");
+        x.points = static_cast<int>(n);
+      }
+      if (e.contains("pattern_seed")) x.pattern_seed = e.at("pattern_seed").get<std::uint64_t>();
+    }
+    apply_parameters(e, x.parameters, where);
+    c.experiments.push_back(std::move(x));
+  }
+  return c;
+}
+
+nlohmann::json parameters_to_json(const SimulationParameters& p) {
+  return {{"point_variation_mm", p.noise.point_variation_mm},
+          {"human_mm", p.noise.human_mm},
+          {"segmentation_mm", p.noise.segmentation_mm},
+          {"tracking_mm", p.noise.tracking_mm},
+          {"combined_noise_mm", p.noise.combined_mm()},
+          {"init_trans_mm", p.initial.translation_mm},
+          {"init_rot_deg", p.initial.rotation_deg},
+          {"initial_landmarks", p.initial.landmarks.size()},
+          {"landmark_noise_mm", p.initial.landmark_noise_mm},
+          {"delta_mm", p.perturbation.delta_mm},
+          {"theta_deg", p.perturbation.theta_deg},
+          {"monte_carlo", p.monte_carlo},
+          {"seed", p.seed},
+          {"icp_max_iterations", p.criteria.max_iterations},
+          {"icp_rms_change_mm", p.criteria.rms_change_mm},
+          {"icp_accelerate", p.criteria.accelerate}};
+}
+
+nlohmann::json summary_to_json(const SimulationSummary& s, bool trials) {
+  auto consistency = [](const Consistency& c) {
+    return nlohmann::json{{"x", c.axis_2sd.x()}, {"y", c.axis_2sd.y()}, {"z", c.axis_2sd.z()}, {"all", c.all_2sd}};
+  };
+  nlohmann::json j = {
+      {"accuracy_rms_mm", s.accuracy_rms_mm},
+      {"rms_sd_mm", s.rms_sd_mm},
+      {"consistency_2sd", {{"translation_mm", consistency(s.translation_mm)}, {"rotation_deg", consistency(s.rotation_deg)}}},
+      {"tre_mm", {{"mean", s.tre_mm.mean}, {"p95", s.tre_mm.p95}, {"max", s.tre_mm.max}}},
+      {"mean_icp_iterations", s.mean_icp_iterations},
+      {"converged", s.converged},
+      {"best_start_counts", s.best_start_counts},
+      {"euler", "XYZ, R = Rx·Ry·Rz (appendix A), degrees"}};
+  if (trials) {
+    nlohmann::json list = nlohmann::json::array();
+    for (const auto& t : s.trials) {
+      list.push_back({{"rms_mm", t.rms},
+                      {"translation_mm", {t.translation_error_mm.x(), t.translation_error_mm.y(), t.translation_error_mm.z()}},
+                      {"rotation_deg", {t.rotation_error_deg.x(), t.rotation_error_deg.y(), t.rotation_error_deg.z()}},
+                      {"tre_mm", t.tre_mm},
+                      {"best_start", t.best_start},
+                      {"icp_iterations", t.icp_iterations},
+                      {"converged", t.converged}});
+    }
+    j["trials"] = list;
+  }
+  return j;
+}
+
+std::string study_csv_header() {
+  return "group,name,points,regions,delta_mm,theta_deg,mc,accuracy_rms_mm,rms_sd_mm,"
+         "trans_2sd_x_mm,trans_2sd_y_mm,trans_2sd_z_mm,trans_2sd_all_mm,"
+         "rot_2sd_x_deg,rot_2sd_y_deg,rot_2sd_z_deg,rot_2sd_all_deg,"
+         "tre_mean_mm,tre_p95_mm,tre_max_mm,mean_icp_iterations,seconds\n";
+}
+
+std::string study_csv_row(const StudyExperiment& e, std::size_t n, const SimulationSummary& s, double seconds) {
+  std::string regions;
+  for (Region r : e.regions) {
+    if (!regions.empty()) regions.push_back('+');
+    regions.append(to_string(r));
+  }
+  if (e.pattern_file) regions = e.pattern_file->filename().string();
+  auto quote = [](const std::string& t) {
+    if (t.find_first_of(",\"") == std::string::npos) return t;
+    std::string q = "\"";
+    for (char ch : t) q += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+    return q + "\"";
+  };
+  const auto& p = e.parameters;
+  return fmt::format("{},{},{},{},{},{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.1f},{:.3f}\n",
+                     quote(e.group), quote(e.name), n, quote(regions), p.perturbation.delta_mm, p.perturbation.theta_deg,
+                     p.monte_carlo, s.accuracy_rms_mm, s.rms_sd_mm, s.translation_mm.axis_2sd.x(),
+                     s.translation_mm.axis_2sd.y(), s.translation_mm.axis_2sd.z(), s.translation_mm.all_2sd,
+                     s.rotation_deg.axis_2sd.x(), s.rotation_deg.axis_2sd.y(), s.rotation_deg.axis_2sd.z(),
+                     s.rotation_deg.all_2sd, s.tre_mm.mean, s.tre_mm.p95, s.tre_mm.max, s.mean_icp_iterations, seconds);
+}
+
+}  // namespace orthosim::registration
