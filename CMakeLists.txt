@@ -55,6 +55,11 @@ add_executable(orthosim_cli ${ORTHOSIM_APP_SOURCES})
 set_target_properties(orthosim_cli PROPERTIES OUTPUT_NAME orthosim RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_compile_options(orthosim_cli PRIVATE ${ORTHOSIM_WARNINGS})
 target_link_libraries(orthosim_cli PRIVATE orthosim CLI11::CLI11)
+# The demo runs the chapter-4 study of examples/chapter4.json without needing the source tree.
+file(READ ${CMAKE_SOURCE_DIR}/examples/chapter4.json ORTHOSIM_CHAPTER4_JSON)
+configure_file(apps/orthosim/embedded_examples.hpp.in ${CMAKE_BINARY_DIR}/generated/embedded_examples.hpp @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/examples/chapter4.json)
+target_include_directories(orthosim_cli PRIVATE ${CMAKE_BINARY_DIR}/generated)
 
 enable_testing()
 include(GoogleTest)

@@ -2,6 +2,9 @@
 #include <fmt/format.h>
 
 #include "demo_stages.hpp"
+#include "embedded_examples.hpp"
+#include "orthosim/core/atomic_file.hpp"
+#include "orthosim/core/provenance.hpp"
 
 namespace orthosim::cli {
 namespace {
@@ -23,11 +26,40 @@ nlohmann::json stage_phantoms(DemoRun& run) {
   return result;
 }
 
+// The chapter-4 study of examples/chapter4.json on the demo's healthy femur; --quick reduces
+// the Monte-Carlo count (stated in the summary).
+nlohmann::json stage_registration(DemoRun& run) {
+  nlohmann::json config = nlohmann::json::parse(kChapter4StudyJson);
+  config["model"] = run.path("phantoms/healthy/femur_prepared.stl");
+  config["landmarks"] = run.path("phantoms/healthy/landmarks.mrk.json");
+  const int mc = run.quick() ? 20 : config["defaults"].value("mc", 100);
+  config["defaults"]["mc"] = mc;
+  config["defaults"]["seed"] = std::stoull(run.seed());
+  ensure_output_directory(run.path("registration"));
+  write_json_atomically(run.path("registration/study_config.json"), config);
+  run.run({"register", "study", "--config", run.path("registration/study_config.json"), "--out",
+           run.path("registration")});
+  nlohmann::json result = run.read_json("registration/study.json");
+  result["monte_carlo_iterations"] = mc;
+  if (run.quick()) result["note"] = fmt::format("--quick: {} Monte-Carlo iterations instead of 100", mc);
+  return result;
+}
+
+nlohmann::json stage_verification(DemoRun& run) {
+  run.run({"verify", "impingement", "--seed", run.seed(), "--out", run.path("verification")});
+  return {{"precision", run.read_json("verification/precision.json")},
+          {"accuracy", run.read_json("verification/accuracy.json")}};
+}
+
 }  // namespace
 
 void run_demo_stages(DemoRun& run) {
   run.stage("phantoms", "generate healthy and cam left hips, prepare them (weld, remesh, checks)",
             [&] { return stage_phantoms(run); });
+  run.stage("registration", "chapter-4 registration study on the healthy femur",
+            [&] { return stage_registration(run); });
+  run.stage("verification", "in-silico impingement verification (Tables 5-2, 5-3)",
+            [&] { return stage_verification(run); });
 }
 
 std::string format_demo_summary(const nlohmann::json& summary) {
