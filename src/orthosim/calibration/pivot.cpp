@@ -1,0 +1,78 @@
+#include "orthosim/calibration/pivot.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <sstream>
+
+#include <Eigen/Dense>
+
+#include "orthosim/core/error.hpp"
+
+namespace orthosim::calibration {
+
+PivotCalibrationResult calibrate_pivot(const std::vector<Eigen::Isometry3d>& poses,
+                                       const PivotCalibrationOptions& options) {
+  if (poses.size() < 4) {
+    throw InputError(options.source, "pivot calibration needs at least 4 poses, got " +
+                                         std::to_string(poses.size()));
+  }
+  const auto n = static_cast<Eigen::Index>(poses.size());
+  Eigen::MatrixXd a(3 * n, 6);
+  Eigen::VectorXd b(3 * n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Isometry3d& m = poses[static_cast<std::size_t>(i)];
+    if (!m.matrix().allFinite()) {
+      throw InputError(options.source, "pose " + std::to_string(i) + " is not finite");
+    }
+    a.block<3, 3>(3 * i, 0) = m.linear();
+    a.block<3, 3>(3 * i, 3) = -Eigen::Matrix3d::Identity();
+    b.segment<3>(3 * i) = -m.translation();
+  }
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(a, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::VectorXd sv = svd.singularValues();
+  PivotCalibrationResult r;
+  r.poses = poses.size();
+  r.condition_number = sv(5) > 0.0 ? sv(0) / sv(5) : std::numeric_limits<double>::infinity();
+  // Rotations about a single axis leave the tip's component along that axis free: refuse.
+  if (!(sv(5) > 1e-9 * sv(0))) {
+    throw InputError(options.source,
+                     "pivot poses do not determine the tip: the rotations must differ about "
+                     "two axes (condition number " + std::to_string(r.condition_number) + ")");
+  }
+  const Eigen::VectorXd x = svd.solve(b);
+  r.tip_marker_mm = x.head<3>();
+  r.pivot_camera_mm = x.tail<3>();
+  double sum = 0.0;
+  for (const auto& m : poses) {
+    const double e = (m * r.tip_marker_mm - r.pivot_camera_mm).norm();
+    r.errors_mm.push_back(e);
+    sum += e * e;
+    r.max_error_mm = std::max(r.max_error_mm, e);
+    const double angle = Eigen::AngleAxisd(poses.front().linear().transpose() * m.linear()).angle();
+    r.max_rotation_deg = std::max(r.max_rotation_deg, angle * 180.0 / std::numbers::pi);
+  }
+  r.rms_mm = std::sqrt(sum / static_cast<double>(n));
+  // Covariance σ̂²(AᵀA)⁻¹ with σ̂² the residual variance per coordinate (3N − 6 dof).
+  const double dof = static_cast<double>(3 * n - 6);
+  const double sigma2 = dof > 0.0 ? sum / dof : 0.0;
+  const Eigen::MatrixXd v = svd.matrixV();
+  const Eigen::MatrixXd cov = sigma2 * v * sv.array().square().inverse().matrix().asDiagonal() * v.transpose();
+  r.tip_std_mm = cov.diagonal().head<3>().cwiseSqrt();
+  r.pivot_std_mm = cov.diagonal().tail<3>().cwiseSqrt();
+  if (r.condition_number > options.condition_warning) {
+    std::ostringstream w;
+    w << "poorly constraining pivot poses: condition number " << r.condition_number << " exceeds "
+      << options.condition_warning;
+    r.warnings.push_back(w.str());
+  }
+  if (r.max_rotation_deg < options.min_rotation_deg) {
+    std::ostringstream w;
+    w << "pivot poses rotate at most " << r.max_rotation_deg << " deg from the first (less than "
+      << options.min_rotation_deg << " deg): the tip is poorly determined";
+    r.warnings.push_back(w.str());
+  }
+  return r;
+}
+
+}  // namespace orthosim::calibration

@@ -1,0 +1,43 @@
+#pragma once
+// Pivot calibration of a tracked mechanical probe's tip (beyond the dissertation; the method
+// PLUS and SlicerIGT provide). The sphere phantom's "gold standard" centre (§3.2) is fitted to
+// points the mechanical probe touches, so its accuracy rests on the probe's tip offset.
+//
+// The tip rests in a divot while the probe pivots; every pose i satisfies
+//     R_i·tip_marker + o_i = pivot_camera,
+// linear in the six unknowns: [R_i  −I]·[tip; pivot] = −o_i, solved in the least-squares sense
+// over all poses. The residual of pose i is |R_i·tip + o_i − pivot| (mm).
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace orthosim::calibration {
+
+struct PivotCalibrationOptions {
+  std::string source = "pivot calibration";  ///< names the input in errors
+  double condition_warning = 1e3;  ///< warn above this condition number of the system matrix
+  double min_rotation_deg = 10.0;  ///< warn when no pose is rotated this much from another
+};
+
+struct PivotCalibrationResult {
+  Eigen::Vector3d tip_marker_mm = Eigen::Vector3d::Zero();    ///< tip in the marker frame
+  Eigen::Vector3d pivot_camera_mm = Eigen::Vector3d::Zero();  ///< the divot in camera space
+  double rms_mm = 0.0;        ///< sqrt(mean |residual|²)
+  double max_error_mm = 0.0;
+  Eigen::Vector3d tip_std_mm = Eigen::Vector3d::Zero();
+  Eigen::Vector3d pivot_std_mm = Eigen::Vector3d::Zero();
+  double condition_number = 0.0;
+  double max_rotation_deg = 0.0;  ///< largest rotation between the first pose and any other
+  std::size_t poses = 0;
+  std::vector<double> errors_mm;
+  std::vector<std::string> warnings;
+};
+
+/// Throws InputError(options.source, ...) with fewer than 4 poses, non-finite poses, or poses
+/// whose rotations do not determine the tip (all rotations equal or about one axis only).
+PivotCalibrationResult calibrate_pivot(const std::vector<Eigen::Isometry3d>& camera_from_marker,
+                                       const PivotCalibrationOptions& options = {});
+
+}  // namespace orthosim::calibration
