@@ -7,38 +7,36 @@
 namespace orthosim::calibration {
 namespace {
 
-// Low-pass of the rectified signal: a moving average over one carrier period. Rectifying a
-// carrier of amplitude A leaves a mean of 2A/π plus ripple at 2·f0 and its harmonics, all of
-// which a box of one period removes; the π/2 factor makes the envelope estimate A itself, the
-// same quantity the analytic envelope gives, so one threshold serves both. An even period
-// length uses L + 1 taps with half-weight ends: the average of two boxes one sample apart, still
-// centred (no half-sample delay) and still zero at multiples of f0.
-struct BoxKernel {
-  int half = 0;
-  double inner = 1.0;
-  double end = 1.0;
-};
-
-BoxKernel box_kernel(const ALineFormat& format, const EchoDetectionOptions& options) {
+// Low-pass of the rectified signal: a box of one carrier period applied twice (a triangle two
+// periods long). Rectifying a carrier of amplitude A leaves a mean of 2A/π plus ripple at 2·f0
+// and its harmonics; a one-period box has zeros at every multiple of f0, and applying it twice
+// makes them double zeros, which also suppresses the ripple of a short (Gaussian-enveloped) echo,
+// whose spectrum spreads around 2·f0. The π/2 factor makes the envelope estimate A itself, the
+// quantity the analytic envelope gives, so one threshold serves both. An even period length uses
+// L + 1 taps with half-weight ends (the mean of two boxes one sample apart: still centred, still
+// zero at multiples of f0). The kernel is symmetric, so the envelope has no delay.
+std::vector<double> lowpass_kernel(const ALineFormat& format, const EchoDetectionOptions& options) {
   const double period = format.sampling_rate_mhz / options.carrier_mhz;
   const int length = std::max(1, static_cast<int>(std::lround(period)));
-  BoxKernel k;
+  std::vector<double> box;
   if (length % 2 == 1) {
-    k.half = (length - 1) / 2;
-    k.inner = k.end = 1.0 / length;
+    box.assign(static_cast<std::size_t>(length), 1.0 / length);
   } else {
-    k.half = length / 2;
-    k.inner = 1.0 / length;
-    k.end = 0.5 / length;
+    box.assign(static_cast<std::size_t>(length) + 1, 1.0 / length);
+    box.front() = box.back() = 0.5 / length;
   }
-  k.inner *= std::numbers::pi / 2.0;
-  k.end *= std::numbers::pi / 2.0;
-  return k;
+  std::vector<double> kernel(2 * box.size() - 1, 0.0);
+  for (std::size_t i = 0; i < box.size(); ++i) {
+    for (std::size_t j = 0; j < box.size(); ++j) kernel[i + j] += box[i] * box[j] * std::numbers::pi / 2.0;
+  }
+  return kernel;  // odd length, centred
 }
 
 int kernel_half_length(const ALineFormat& format, const EchoDetectionOptions& options) {
-  return options.envelope == Envelope::rectify_lowpass ? box_kernel(format, options).half
-                                                       : std::max(1, options.hilbert_half_taps);
+  return options.envelope == Envelope::rectify_lowpass
+             ? static_cast<int>(lowpass_kernel(format, options).size() / 2)
+             : std::max(1, options.hilbert_half_taps) +
+                   (std::max(1, static_cast<int>(std::lround(format.sampling_rate_mhz / options.carrier_mhz))) | 1) / 2;
 }
 
 // Signal relative to the baseline, zero outside the A-line.
@@ -68,17 +66,13 @@ void envelope(std::span<const double> samples, std::size_t first, std::size_t la
   const double baseline = format.baseline;
   const auto f = static_cast<std::ptrdiff_t>(first);
   if (options.envelope == Envelope::rectify_lowpass) {
-    const BoxKernel k = box_kernel(format, options);
+    const std::vector<double> kernel = lowpass_kernel(format, options);
+    const auto half = static_cast<std::ptrdiff_t>(kernel.size() / 2);
     for (std::size_t j = 0; j < out.size(); ++j) {
       const std::ptrdiff_t c = f + static_cast<std::ptrdiff_t>(j);
       double sum = 0.0;
-      for (int m = -k.half + 1; m <= k.half - 1; ++m) sum += std::abs(centred(samples, c + m, baseline));
-      sum *= k.inner;
-      if (k.half > 0) {
-        sum += k.end * (std::abs(centred(samples, c - k.half, baseline)) +
-                        std::abs(centred(samples, c + k.half, baseline)));
-      } else {
-        sum = k.inner * std::abs(centred(samples, c, baseline));
+      for (std::ptrdiff_t m = -half; m <= half; ++m) {
+        sum += kernel[static_cast<std::size_t>(m + half)] * std::abs(centred(samples, c + m, baseline));
       }
       out[j] = sum;
     }
@@ -92,15 +86,26 @@ void envelope(std::span<const double> samples, std::size_t first, std::size_t la
                      0.08 * std::cos(2.0 * std::numbers::pi * n / (half + 1));
     kernel[static_cast<std::size_t>(n)] = 2.0 / (std::numbers::pi * n) * w;
   }
-  for (std::size_t j = 0; j < out.size(); ++j) {
-    const std::ptrdiff_t c = f + static_cast<std::ptrdiff_t>(j);
+  // The magnitude is then averaged over one carrier period (a symmetric box, no delay): the
+  // FIR Hilbert transformer passes broadband noise with the wrong phase, and near the top of an
+  // echo that jitter, not the echo, would pick the maximum.
+  const int box = std::max(1, static_cast<int>(std::lround(format.sampling_rate_mhz / options.carrier_mhz)) | 1);
+  const std::ptrdiff_t bh = box / 2;
+  std::vector<double> raw(out.size() + 2 * static_cast<std::size_t>(bh), 0.0);
+  for (std::size_t j = 0; j < raw.size(); ++j) {
+    const std::ptrdiff_t c = f - bh + static_cast<std::ptrdiff_t>(j);
     double h = 0.0;
     for (int n = 1; n <= half; n += 2) {
       h += kernel[static_cast<std::size_t>(n)] *
            (centred(samples, c - n, baseline) - centred(samples, c + n, baseline));
     }
     const double x = centred(samples, c, baseline);
-    out[j] = std::sqrt(x * x + h * h);
+    raw[j] = std::sqrt(x * x + h * h);
+  }
+  for (std::size_t j = 0; j < out.size(); ++j) {
+    double sum = 0.0;
+    for (std::ptrdiff_t m = 0; m < box; ++m) sum += raw[j + static_cast<std::size_t>(m)];
+    out[j] = sum / box;
   }
 }
 
@@ -140,15 +145,30 @@ Echo detect_echo(std::span<const double> samples, const EchoWindow& window,
     echo.status = EchoStatus::peak_at_window_edge;
     return echo;
   }
-  // Parabola through (−1, y0), (0, y1), (1, y2): vertex at 0.5·(y0 − y2)/(y0 − 2·y1 + y2).
-  const double y0 = scratch[k - 1];
-  const double y1 = scratch[k];
-  const double y2 = scratch[k + 1];
-  const double curvature = y0 - 2.0 * y1 + y2;
-  double offset = curvature < 0.0 ? 0.5 * (y0 - y2) / curvature : 0.0;
+  // Sub-sample peak: a least-squares parabola y = a + b·j + c·j² through the envelope samples
+  // j = −m..m around the maximum, vertex at −b/(2c). m is half a carrier period (at least 1, the
+  // classic three-point parabola): near its top an echo's envelope is flat over a period, so
+  // three samples alone would follow the noise rather than the echo.
+  const int period = std::max(1, static_cast<int>(std::lround(format.sampling_rate_mhz / options.carrier_mhz)));
+  int m = std::max(1, period / 2);
+  m = std::min<int>({m, static_cast<int>(k), static_cast<int>(scratch.size() - 1 - k)});
+  double sjy = 0.0, sj2 = 0.0, sj4 = 0.0, sy = 0.0, sj2y = 0.0;
+  for (int j = -m; j <= m; ++j) {
+    const double y = scratch[static_cast<std::size_t>(static_cast<int>(k) + j)];
+    sy += y;
+    sjy += j * y;
+    sj2y += j * j * y;
+    sj2 += j * j;
+    sj4 += j * j * j * j;
+  }
+  const double count = 2.0 * m + 1.0;
+  const double b = sjy / sj2;
+  const double c = (sj2y - sj2 * sy / count) / (sj4 - sj2 * sj2 / count);
+  const double a = (sy - c * sj2) / count;
+  double offset = c < 0.0 ? -b / (2.0 * c) : 0.0;
   offset = std::clamp(offset, -0.5, 0.5);
   echo.peak_sample += offset;
-  echo.amplitude = y1 - 0.25 * (y0 - y2) * offset;
+  echo.amplitude = c < 0.0 ? a + b * offset + c * offset * offset : scratch[k];
   echo.time_of_flight_us = echo.peak_sample / format.sampling_rate_mhz;
   echo.status = EchoStatus::found;
   return echo;

@@ -29,12 +29,12 @@ struct EchoWindow {
 };
 
 enum class Envelope {
-  rectify_lowpass,  ///< |x − baseline| smoothed over one carrier period, scaled by π/2
+  rectify_lowpass,  ///< |x − baseline| smoothed (two one-period boxes), scaled by π/2
   analytic,         ///< |x + i·H(x)| with a windowed FIR Hilbert transformer
 };
 
 struct EchoDetectionOptions {
-  Envelope envelope = Envelope::rectify_lowpass;
+  Envelope envelope = Envelope::analytic;  // unbiased to ≈ 0.05 sample; rectify ≈ 0.2
   /// Echo amplitude (counts above the baseline, i.e. the carrier amplitude the envelope
   /// estimates) that the peak must exceed (§3.2, "pre-defined threshold").
   double threshold = 20.0;

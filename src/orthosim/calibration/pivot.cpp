@@ -2,12 +2,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <numbers>
 #include <sstream>
 
 #include <Eigen/Dense>
 
+#include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/transform.hpp"
 
 namespace orthosim::calibration {
 
@@ -73,6 +76,49 @@ PivotCalibrationResult calibrate_pivot(const std::vector<Eigen::Isometry3d>& pos
     r.warnings.push_back(w.str());
   }
   return r;
+}
+
+}  // namespace orthosim::calibration
+
+namespace orthosim::calibration {
+
+std::vector<Eigen::Isometry3d> parse_pivot_poses_csv(const std::string& text, const std::string& source) {
+  std::vector<Eigen::Isometry3d> poses;
+  std::istringstream in(text);
+  std::string line;
+  std::size_t number = 0;
+  bool first = true;
+  while (std::getline(in, line)) {
+    ++number;
+    const auto hash = line.find('#');
+    if (hash != std::string::npos) line.erase(hash);
+    const auto start = line.find_first_not_of(" \t\r,;");
+    if (start == std::string::npos) continue;
+    const bool was_first = first;
+    first = false;
+    // A first line whose first field is not a number is a header of column names.
+    char* end = nullptr;
+    std::strtod(line.c_str() + start, &end);
+    if (was_first && end == line.c_str() + start) continue;
+    poses.push_back(parse_matrix4_csv_row(line, source + ": line " + std::to_string(number)));
+  }
+  if (poses.empty()) throw InputError(source, "no poses");
+  return poses;
+}
+
+std::vector<Eigen::Isometry3d> read_pivot_poses_csv(const std::filesystem::path& path) {
+  return parse_pivot_poses_csv(read_file(path), path.string());
+}
+
+std::string pivot_poses_to_csv(const std::vector<Eigen::Isometry3d>& poses) {
+  std::ostringstream out;
+  out.precision(17);
+  out << "m00,m01,m02,m03,m10,m11,m12,m13,m20,m21,m22,m23,m30,m31,m32,m33\n";
+  for (const auto& p : poses) {
+    const Eigen::Matrix4d m = p.matrix();
+    for (int k = 0; k < 16; ++k) out << m(k / 4, k % 4) << (k == 15 ? "\n" : ",");
+  }
+  return out.str();
 }
 
 }  // namespace orthosim::calibration

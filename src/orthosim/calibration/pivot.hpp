@@ -7,6 +7,7 @@
 //     R_i·tip_marker + o_i = pivot_camera,
 // linear in the six unknowns: [R_i  −I]·[tip; pivot] = −o_i, solved in the least-squares sense
 // over all poses. The residual of pose i is |R_i·tip + o_i − pivot| (mm).
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -39,5 +40,17 @@ struct PivotCalibrationResult {
 /// whose rotations do not determine the tip (all rotations equal or about one axis only).
 PivotCalibrationResult calibrate_pivot(const std::vector<Eigen::Isometry3d>& camera_from_marker,
                                        const PivotCalibrationOptions& options = {});
+
+}  // namespace orthosim::calibration
+
+namespace orthosim::calibration {
+
+/// Reads pivoting poses: one camera_from_marker per line, 16 numbers row-major (commas and/or
+/// whitespace), '#' comments, an optional first line of names. InputError "<file>: line N: ...".
+std::vector<Eigen::Isometry3d> read_pivot_poses_csv(const std::filesystem::path& path);
+std::vector<Eigen::Isometry3d> parse_pivot_poses_csv(const std::string& text, const std::string& source);
+
+/// The CSV form read above (with a header line).
+std::string pivot_poses_to_csv(const std::vector<Eigen::Isometry3d>& poses);
 
 }  // namespace orthosim::calibration
