@@ -52,8 +52,14 @@ PivotCalibrationResult calibrate_pivot(const std::vector<Eigen::Isometry3d>& pos
     r.errors_mm.push_back(e);
     sum += e * e;
     r.max_error_mm = std::max(r.max_error_mm, e);
-    const double angle = Eigen::AngleAxisd(poses.front().linear().transpose() * m.linear()).angle();
-    r.max_rotation_deg = std::max(r.max_rotation_deg, angle * 180.0 / std::numbers::pi);
+    // Tilt of the tip direction relative to the first pose: a roll about the tip axis moves the
+    // tip's lateral components only and cannot tell its length along that axis.
+    if (r.tip_marker_mm.norm() > 0.0) {
+      const Eigen::Vector3d u0 = poses.front().linear() * r.tip_marker_mm.normalized();
+      const Eigen::Vector3d u = m.linear() * r.tip_marker_mm.normalized();
+      const double angle = std::atan2(u0.cross(u).norm(), u0.dot(u));
+      r.max_rotation_deg = std::max(r.max_rotation_deg, angle * 180.0 / std::numbers::pi);
+    }
   }
   r.rms_mm = std::sqrt(sum / static_cast<double>(n));
   // Covariance σ̂²(AᵀA)⁻¹ with σ̂² the residual variance per coordinate (3N − 6 dof).
@@ -71,7 +77,7 @@ PivotCalibrationResult calibrate_pivot(const std::vector<Eigen::Isometry3d>& pos
   }
   if (r.max_rotation_deg < options.min_rotation_deg) {
     std::ostringstream w;
-    w << "pivot poses rotate at most " << r.max_rotation_deg << " deg from the first (less than "
+    w << "pivot poses tilt the tip axis at most " << r.max_rotation_deg << " deg from the first (less than "
       << options.min_rotation_deg << " deg): the tip is poorly determined";
     r.warnings.push_back(w.str());
   }

@@ -19,7 +19,7 @@ namespace orthosim::calibration {
 struct PivotCalibrationOptions {
   std::string source = "pivot calibration";  ///< names the input in errors
   double condition_warning = 1e3;  ///< warn above this condition number of the system matrix
-  double min_rotation_deg = 10.0;  ///< warn when no pose is rotated this much from another
+  double min_rotation_deg = 10.0;  ///< warn when the tip axis tilts less than this between poses
 };
 
 struct PivotCalibrationResult {
@@ -30,7 +30,9 @@ struct PivotCalibrationResult {
   Eigen::Vector3d tip_std_mm = Eigen::Vector3d::Zero();
   Eigen::Vector3d pivot_std_mm = Eigen::Vector3d::Zero();
   double condition_number = 0.0;
-  double max_rotation_deg = 0.0;  ///< largest rotation between the first pose and any other
+  /// Largest tilt of the tip axis (camera space) between the first pose and any other; a roll
+  /// about the tip axis does not count, it cannot determine the tip's length along that axis.
+  double max_rotation_deg = 0.0;
   std::size_t poses = 0;
   std::vector<double> errors_mm;
   std::vector<std::string> warnings;
