@@ -45,6 +45,25 @@ nlohmann::json stage_registration(DemoRun& run) {
   return result;
 }
 
+// Five simulated sessions with the dissertation's true and CMM offsets (§3.3), calibrated
+// together so the output carries the Table 3-2 / 3-3 analogues.
+nlohmann::json stage_calibration(DemoRun& run) {
+  ensure_output_directory(run.path("calibration"));
+  std::vector<std::string> calibrate = {"calibrate", "us", "--out", run.path("calibration/calibration.json")};
+  for (int i = 1; i <= 5; ++i) {
+    const std::string session = run.path(fmt::format("calibration/session_{}.json", i));
+    run.run({"simulate", "us-session", "--true-offset=-27.34,-0.03,-201.36", "--cmm-offset=-27,0,-202",
+             "--points", "30", "--tracking-noise", "0.25", "--radius", "25.35", "--seed",
+             std::to_string(std::stoull(run.seed()) * 100 + static_cast<unsigned>(i)), "--out", session});
+    calibrate.insert(calibrate.end(), {"--session", session});
+  }
+  run.run(calibrate);
+  const nlohmann::json cal = run.read_json("calibration/calibration.json");
+  return {{"offset_mm", cal["offset_mm"]}, {"offset_std_mm", cal["offset_std_mm"]},
+          {"rms_before_mm", cal["rms_before_mm"]}, {"rms_after_mm", cal["rms_after_mm"]},
+          {"repeatability", cal["repeatability"]}, {"true_offset_mm", {-27.34, -0.03, -201.36}}};
+}
+
 nlohmann::json stage_verification(DemoRun& run) {
   run.run({"verify", "impingement", "--seed", run.seed(), "--out", run.path("verification")});
   return {{"precision", run.read_json("verification/precision.json")},
@@ -58,6 +77,8 @@ void run_demo_stages(DemoRun& run) {
             [&] { return stage_phantoms(run); });
   run.stage("registration", "chapter-4 registration study on the healthy femur",
             [&] { return stage_registration(run); });
+  run.stage("calibration", "simulated A-mode ultrasound calibration: 5 sessions (Tables 3-2, 3-3)",
+            [&] { return stage_calibration(run); });
   run.stage("verification", "in-silico impingement verification (Tables 5-2, 5-3)",
             [&] { return stage_verification(run); });
 }

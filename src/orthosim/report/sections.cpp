@@ -31,7 +31,7 @@ double number(const nlohmann::json& j, const char* key, double fallback = std::n
 }
 
 std::string mean_sd(const nlohmann::json& mean, const nlohmann::json& sd, const char* key) {
-  return format_number(number(mean, key)) + " ± " + format_number(number(sd, key));
+  return fmt::format("{} ± {}", format_number(number(mean, key)), format_number(number(sd, key)));
 }
 
 std::string from_file(const OutputDocument& doc) {
@@ -76,7 +76,7 @@ Section verification_section(OutputSet& outputs) {
       const auto& d = j["dissertation"];
       const auto pair = [&](const char* key) {
         return d.contains(key) && d[key].is_array() && d[key].size() == 2
-                   ? format_number(d[key][0].get<double>()) + " ± " + format_number(d[key][1].get<double>())
+                   ? fmt::format("{} ± {}", format_number(d[key][0].get<double>()), format_number(d[key][1].get<double>()))
                    : std::string("—");
       };
       rows.push_back({"dissertation (Table 5-2)", pair("distance_error_mm"), pair("angular_error_deg"), ""});
@@ -157,12 +157,63 @@ Section registration_section(OutputDocument& doc) {
   return {"registration", "Registration point-pattern study (chapter 4)", html + from_file(doc)};
 }
 
+std::string vec3(const nlohmann::json& v) {
+  if (!v.is_array() || v.size() != 3) return "—";
+  return fmt::format("({}, {}, {})", format_number(v[0].get<double>()), format_number(v[1].get<double>()),
+                     format_number(v[2].get<double>()));
+}
+
+// A-mode ultrasound calibration (`orthosim calibrate us`): Tables 3-2 and 3-3 analogues and the
+// residuals before/after of each session.
+Section calibration_section(OutputDocument& doc) {
+  doc.used = true;
+  const auto& j = doc.json;
+  std::string html = html_paragraph(fmt::format(
+      "Calibrated transducer offset {} mm (standard errors {} mm), RMS {} → {} mm over {} frames ({} rejected), {} LM iterations.",
+      vec3(j.value("offset_mm", nlohmann::json())), vec3(j.value("offset_std_mm", nlohmann::json())),
+      format_number(number(j, "rms_before_mm")), format_number(number(j, "rms_after_mm")),
+      format_number(number(j, "frames_used")), format_number(number(j, "frames_rejected")),
+      format_number(number(j, "iterations"))));
+  const auto sessions = j.value("sessions", nlohmann::json::array());
+  if (!sessions.empty()) {
+    std::vector<std::vector<std::string>> rows;
+    std::vector<std::string> names;
+    Series before{"RMS before (mm)", {}}, after{"RMS after (mm)", {}};
+    int k = 1;
+    for (const auto& s : sessions) {
+      const std::string name = fmt::format("session {}", k++);
+      names.push_back(name);
+      before.values.push_back(number(s, "rms_before_mm"));
+      after.values.push_back(number(s, "rms_after_mm"));
+      rows.push_back({name, format_number(number(s, "rms_before_mm")), format_number(number(s, "rms_after_mm")),
+                      vec3(s.value("offset_mm", nlohmann::json())), vec3(s.value("truth_offset_mm", nlohmann::json())),
+                      format_number(number(s, "offset_error_norm_mm")), format_number(number(s, "frames_used"))});
+    }
+    if (j.contains("repeatability")) {
+      const auto& r = j["repeatability"];
+      const auto& t2 = r.value("table_3_2", nlohmann::json::object());
+      const auto& t3 = r.value("table_3_3", nlohmann::json::object());
+      rows.push_back({"mean", format_number(number(t2, "rms_before_mean_mm")), format_number(number(t2, "rms_after_mean_mm")),
+                      vec3(t3.value("mean_mm", nlohmann::json())), "", "", ""});
+      rows.push_back({"SD", format_number(number(t2, "rms_before_sd_mm")), format_number(number(t2, "rms_after_sd_mm")),
+                      vec3(t3.value("sd_mm", nlohmann::json())), "", "", ""});
+    }
+    html += html_table({"session", "RMS before (mm)", "RMS after (mm)", "calibrated offset (mm)", "true offset (mm)",
+                        "offset error (mm)", "frames used"},
+                       rows, "calibration-sessions");
+    html += svg_bar_chart(names, {before, after},
+                          {.title = "Calibration residuals before / after LM (Table 3-2 analogue)", .y_label = "RMS (mm)"});
+  }
+  return {"calibration", "A-mode ultrasound probe calibration (chapter 3)", html + from_file(doc)};
+}
+
 }  // namespace
 
 std::vector<Section> render_sections(OutputSet& outputs, ReportContext& /*context*/) {
   std::vector<Section> sections;
   for (auto* doc : outputs.with_schema("orthosim.summary")) sections.push_back(summary_section(*doc));
   for (auto* doc : outputs.with_schema("orthosim.register_study")) sections.push_back(registration_section(*doc));
+  for (auto* doc : outputs.with_schema("orthosim.us_calibration")) sections.push_back(calibration_section(*doc));
   if (!outputs.with_schema("orthosim.verify_impingement").empty()) sections.push_back(verification_section(outputs));
   for (auto& doc : outputs.documents) {
     if (doc.used) continue;
