@@ -74,7 +74,8 @@ foreach(dir ${ORTHOSIM_TEST_DIRS})
     target_link_libraries(test_${module} PRIVATE orthosim GTest::gtest GTest::gtest_main)
     target_compile_definitions(test_${module} PRIVATE
       ORTHOSIM_CLI="$<TARGET_FILE:orthosim_cli>"
-      ORTHOSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+      ORTHOSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+      ORTHOSIM_BINARY_DIR="${CMAKE_BINARY_DIR}")
     add_dependencies(test_${module} orthosim_cli)
     gtest_discover_tests(test_${module} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
   endif()

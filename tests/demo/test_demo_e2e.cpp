@@ -1,0 +1,84 @@
+// The main job as a person sees it: `orthosim demo --quick`, then report.html opened in headless
+// Chromium — the 3-D canvas must have drawn bone pixels and the tables must show the numbers of
+// summary.json. The screenshot is kept in build/demo-e2e/ for a human to look at.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <regex>
+
+#include "orthosim/report/json_tables.hpp"
+#include "support/browser.hpp"
+#include "support/cli.hpp"
+
+namespace orthosim {
+namespace {
+namespace fs = std::filesystem;
+
+class DemoEndToEnd : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    out_ = new test::TempDir();
+    result_ = new test::CliResult(test::run_cli("demo --quick --out " + (out_->path() / "demo").string()));
+  }
+  static void TearDownTestSuite() {
+    delete result_;
+    delete out_;
+  }
+  static fs::path dir() { return out_->path() / "demo"; }
+  static test::TempDir* out_;
+  static test::CliResult* result_;
+};
+test::TempDir* DemoEndToEnd::out_ = nullptr;
+test::CliResult* DemoEndToEnd::result_ = nullptr;
+
+TEST_F(DemoEndToEnd, RunsEveryStageAndWritesSummaryAndReport) {
+  ASSERT_EQ(result_->exit_code, 0) << result_->err;
+  const auto summary = nlohmann::json::parse(test::slurp(dir() / "summary.json"));
+  EXPECT_EQ(summary["schema"], "orthosim.summary/1");
+  std::vector<std::string> stages;
+  for (const auto& t : summary["timing_s"]) stages.push_back(t["stage"]);
+  for (const char* expected : {"phantoms", "rom", "resection", "registration", "calibration", "verification"}) {
+    EXPECT_NE(std::find(stages.begin(), stages.end(), expected), stages.end()) << "missing stage " << expected;
+  }
+  EXPECT_TRUE(fs::exists(dir() / "report.html"));
+  // One progress line per stage start and end on stderr.
+  for (const auto& s : stages) EXPECT_NE(result_->err.find("] " + s + ":"), std::string::npos) << s;
+  // Nothing of the staging directory is left beside the output.
+  for (const auto& entry : fs::directory_iterator(out_->path())) {
+    EXPECT_EQ(entry.path().filename(), "demo") << entry.path();
+  }
+}
+
+TEST_F(DemoEndToEnd, ReportOpensInChromiumWithA3DViewAndTheSummaryNumbers) {
+  ASSERT_EQ(result_->exit_code, 0) << result_->err;
+  const auto chromium = test::find_chromium();
+  if (!chromium) GTEST_SKIP() << "chromium is not installed (scripts/install-deps.sh installs it)";
+  const fs::path page = dir() / "report.html";
+  const std::string dom = test::dump_dom(*chromium, page);
+  ASSERT_FALSE(dom.empty()) << "chromium --dump-dom produced nothing";
+  // Every WebGL view drew something other than background.
+  const std::regex drawn(R"re(data-status="drawn" data-nonbg-pixels="(\d+)")re");
+  std::size_t views = 0;
+  for (auto it = std::sregex_iterator(dom.begin(), dom.end(), drawn); it != std::sregex_iterator(); ++it) {
+    EXPECT_GT(std::stoul((*it)[1].str()), 1000u) << "a 3-D view drew almost nothing";
+    ++views;
+  }
+  EXPECT_GE(views, 1u) << "no 3-D view was drawn";
+  // The tables show the numbers of summary.json, formatted as the report formats them.
+  const auto summary = nlohmann::json::parse(test::slurp(dir() / "summary.json"));
+  for (const auto& motion : summary["stages"]["rom"]["healthy"]["motions"]) {
+    const std::string shown = report::format_number(motion["rom_deg"].get<double>());
+    EXPECT_NE(dom.find("<td>" + shown + "</td>"), std::string::npos) << motion["name"] << " " << shown;
+  }
+  const std::string rms_after = report::format_number(summary["stages"]["calibration"]["rms_after_mm"].get<double>());
+  EXPECT_NE(dom.find(rms_after), std::string::npos) << rms_after;
+  // A screenshot for people, kept beside the build.
+  const fs::path keep = fs::path(ORTHOSIM_BINARY_DIR) / "demo-e2e";
+  fs::create_directories(keep);
+  fs::copy_file(page, keep / "report.html", fs::copy_options::overwrite_existing);
+  EXPECT_TRUE(test::screenshot(*chromium, keep / "report.html", keep / "report.png"));
+}
+
+}  // namespace
+}  // namespace orthosim
