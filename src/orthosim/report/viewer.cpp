@@ -67,7 +67,7 @@ function orthosimViewer(canvasId, scene) {
     return {pb: buffer(gl.ARRAY_BUFFER, pos), nb: buffer(gl.ARRAY_BUFFER, nrm), ib: buffer(gl.ELEMENT_ARRAY_BUFFER, idx), count: idx.length, colour: m.rgba};
   });
   const points = scene.points.map(s => ({pb: buffer(gl.ARRAY_BUFFER, decode(s.positions, Float32Array)), count: decode(s.positions, Float32Array).length / 3, colour: s.rgba, size: s.size}));
-  let yaw = 0.6, pitch = 0.3, distance = scene.radius * 2.8;
+  let yaw = 0.6, pitch = 0.3, distance = scene.radius * 2.2;
   const mul = (a, b) => { const r = new Float32Array(16); for (let i = 0; i < 4; ++i) for (let j = 0; j < 4; ++j) { let s = 0; for (let k = 0; k < 4; ++k) s += a[k * 4 + j] * b[i * 4 + k]; r[i * 4 + j] = s; } return r; };
   const perspective = (fovy, aspect, near, far) => { const f = 1 / Math.tan(fovy / 2); return new Float32Array([f / aspect, 0, 0, 0, 0, f, 0, 0, 0, 0, (far + near) / (near - far), -1, 0, 0, 2 * far * near / (near - far), 0]); };
   const view = () => {
