@@ -37,7 +37,7 @@ std::string DemoRun::run(const std::vector<std::string>& args) const {
   std::string line;
   for (const auto& a : args) line += " " + a;
   progress("orthosim" + line);
-  const ChildResult r = run_self(args);
+  const ChildResult r = run_self(args, staging_);
   if (r.exit_code != 0) {
     std::string err = r.err;
     while (!err.empty() && err.back() == '\n') err.pop_back();

@@ -62,13 +62,14 @@ nlohmann::json stage_resection(DemoRun& run, const nlohmann::json& rom) {
 // the Monte-Carlo count (stated in the summary).
 nlohmann::json stage_registration(DemoRun& run) {
   nlohmann::json config = nlohmann::json::parse(kChapter4StudyJson);
-  config["model"] = run.path("phantoms/healthy/femur_prepared.stl");
-  config["landmarks"] = run.path("phantoms/healthy/landmarks.mrk.json");
+  // Paths in a study config are relative to the config file.
+  config["model"] = "../phantoms/healthy/femur_prepared.stl";
+  config["landmarks"] = "../phantoms/healthy/landmarks.mrk.json";
   const int mc = run.quick() ? 20 : config["defaults"].value("mc", 100);
   config["defaults"]["mc"] = mc;
   config["defaults"]["seed"] = std::stoull(run.seed());
-  ensure_output_directory(run.path("registration"));
-  write_json_atomically(run.path("registration/study_config.json"), config);
+  ensure_output_directory(run.local("registration"));
+  write_json_atomically(run.local("registration/study_config.json"), config);
   run.run({"register", "study", "--config", run.path("registration/study_config.json"), "--out",
            run.path("registration")});
   nlohmann::json result = run.read_json("registration/study.json");
@@ -80,7 +81,7 @@ nlohmann::json stage_registration(DemoRun& run) {
 // Five simulated sessions with the dissertation's true and CMM offsets (§3.3), calibrated
 // together so the output carries the Table 3-2 / 3-3 analogues.
 nlohmann::json stage_calibration(DemoRun& run) {
-  ensure_output_directory(run.path("calibration"));
+  ensure_output_directory(run.local("calibration"));
   std::vector<std::string> calibrate = {"calibrate", "us", "--out", run.path("calibration/calibration.json")};
   for (int i = 1; i <= 5; ++i) {
     const std::string session = run.path(fmt::format("calibration/session_{}.json", i));

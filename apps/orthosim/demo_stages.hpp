@@ -16,12 +16,16 @@ class DemoRun {
   DemoRun(std::filesystem::path staging, bool quick, std::uint64_t seed);
   /// Runs one stage: a progress line on stderr at start and end; its JSON goes into the summary.
   void stage(const std::string& name, const std::string& description, const std::function<nlohmann::json()>& body);
-  /// Runs `orthosim args…` as a child; returns its stdout; throws with its last error line.
+  /// Runs `orthosim args…` as a child in the output directory (so that every path the outputs
+  /// record is relative to it and stays valid when it is renamed); returns its stdout; throws
+  /// with the child's last error line.
   std::string run(const std::vector<std::string>& args) const;
   void progress(const std::string& what) const;
   nlohmann::json read_json(const std::filesystem::path& relative) const;
-  /// Path of `relative` inside the output directory being built.
-  std::string path(const std::string& relative) const { return (staging_ / relative).string(); }
+  /// `relative` as the child commands see it (they run inside the output directory).
+  std::string path(const std::string& relative) const { return relative; }
+  /// `relative` for this process's own file operations.
+  std::filesystem::path local(const std::string& relative) const { return staging_ / relative; }
   bool quick() const { return quick_; }
   std::string seed() const { return std::to_string(seed_); }
   double elapsed_s() const;

@@ -24,7 +24,7 @@ std::string read_and_remove(const std::string& path) {
 }
 }  // namespace
 
-ChildResult run_self(const std::vector<std::string>& args) {
+ChildResult run_self(const std::vector<std::string>& args, const std::filesystem::path& cwd) {
   char out_name[] = "/tmp/orthosim-child-out-XXXXXX";
   char err_name[] = "/tmp/orthosim-child-err-XXXXXX";
   const int out_fd = ::mkstemp(out_name);
@@ -35,6 +35,8 @@ ChildResult run_self(const std::vector<std::string>& args) {
   posix_spawn_file_actions_adddup2(&actions, out_fd, STDOUT_FILENO);
   posix_spawn_file_actions_adddup2(&actions, err_fd, STDERR_FILENO);
   posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+  const std::string cwd_text = cwd.string();
+  if (!cwd_text.empty()) posix_spawn_file_actions_addchdir_np(&actions, cwd_text.c_str());
   std::vector<std::string> argv_storage;
   argv_storage.push_back("orthosim");
   argv_storage.insert(argv_storage.end(), args.begin(), args.end());
@@ -42,7 +44,9 @@ ChildResult run_self(const std::vector<std::string>& args) {
   for (auto& a : argv_storage) argv.push_back(a.data());
   argv.push_back(nullptr);
   pid_t pid = 0;
-  const int rc = posix_spawn(&pid, "/proc/self/exe", &actions, nullptr, argv.data(), environ);
+  // The executable is resolved before the child changes directory.
+  static const std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
+  const int rc = posix_spawn(&pid, self.c_str(), &actions, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
   ::close(out_fd);
   ::close(err_fd);

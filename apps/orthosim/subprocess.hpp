@@ -12,7 +12,8 @@ struct ChildResult {
   std::string err;  ///< captured stderr
 };
 
-/// Runs this executable (/proc/self/exe) with `args`; stdout and stderr are captured.
-ChildResult run_self(const std::vector<std::string>& args);
+/// Runs this executable (/proc/self/exe) with `args` in working directory `cwd` (empty: this
+/// process's); stdout and stderr are captured.
+ChildResult run_self(const std::vector<std::string>& args, const std::filesystem::path& cwd = {});
 
 }  // namespace orthosim::cli
