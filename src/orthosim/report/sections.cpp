@@ -5,8 +5,20 @@
 #include <algorithm>
 #include <cmath>
 
+#include <fstream>
+#include <map>
+#include <optional>
+#include <sstream>
+
+#include "orthosim/anatomy/frames.hpp"
+#include "orthosim/core/atomic_file.hpp"
+#include "orthosim/core/error.hpp"
+#include "orthosim/core/transform.hpp"
+#include "orthosim/mesh/io.hpp"
 #include "orthosim/report/json_tables.hpp"
 #include "orthosim/report/svg.hpp"
+#include "orthosim/report/viewer.hpp"
+#include "orthosim/rom/rom_output.hpp"
 
 namespace orthosim::report {
 
@@ -207,11 +219,244 @@ Section calibration_section(OutputDocument& doc) {
   return {"calibration", "A-mode ultrasound probe calibration (chapter 3)", html + from_file(doc)};
 }
 
+namespace fs = std::filesystem;
+
+// A path recorded in an output: as written (absolute, or relative to where the command ran),
+// else relative to the report's root or to the output's own folder.
+std::optional<fs::path> resolve(const std::string& recorded, const fs::path& root, const fs::path& doc_dir) {
+  std::error_code ec;
+  for (const fs::path& candidate : {fs::path(recorded), root / recorded, doc_dir / recorded, doc_dir / fs::path(recorded).filename()}) {
+    if (fs::is_regular_file(candidate, ec)) return candidate;
+  }
+  return std::nullopt;
+}
+
+std::optional<mesh::TriangleMesh> load_mesh(const std::optional<fs::path>& path) {
+  if (!path) return std::nullopt;
+  try {
+    return mesh::read_mesh(*path);
+  } catch (const Error&) {
+    return std::nullopt;  // the report shows what it can; the tables do not need the mesh
+  }
+}
+
+std::string input_path(const nlohmann::json& doc, const char* role) {
+  if (!doc.contains("inputs") || !doc["inputs"].is_object() || !doc["inputs"].contains(role)) return "";
+  return doc["inputs"][role].value("path", "");
+}
+
+const nlohmann::json* find_motion(const nlohmann::json& rom, const std::string& name) {
+  for (const auto& m : rom.value("motions", nlohmann::json::array())) {
+    if (m.value("name", "") == name) return &m;
+  }
+  return nullptr;
+}
+
+// The run's label: the folder the rom.json lies in ("healthy", "cam"), or the file name.
+std::string run_label(const OutputDocument& doc) {
+  const fs::path p(doc.relative_path);
+  return p.has_parent_path() ? p.parent_path().filename().string() : p.stem().string();
+}
+
+// Contacts of `movement` from the contacts.csv beside rom.json, pelvic-frame coordinates.
+std::vector<Eigen::Vector3d> read_contacts(const fs::path& csv, const std::string& movement) {
+  std::vector<Eigen::Vector3d> points;
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);  // header
+  while (std::getline(in, line)) {
+    std::stringstream ls(line);
+    std::string name, x, y, z;
+    if (!std::getline(ls, name, ',') || name != movement) continue;
+    if (std::getline(ls, x, ',') && std::getline(ls, y, ',') && std::getline(ls, z, ',')) {
+      points.emplace_back(std::stod(x), std::stod(y), std::stod(z));
+    }
+  }
+  return points;
+}
+
+// The frames of a rom.json, enough to pose the femur as the ROM run did.
+std::optional<anatomy::HipFrames> frames_of(const nlohmann::json& rom, const std::string& source) {
+  try {
+    const auto& f = rom.at("frames");
+    anatomy::HipFrames frames;
+    frames.side = f.value("side", "left") == "right" ? anatomy::Side::right : anatomy::Side::left;
+    frames.pelvis_from_pelvic_frame = parse_matrix4_json(f.at("pelvis_from_pelvic_frame"), source);
+    frames.femur_from_femoral_frame = parse_matrix4_json(f.at("femur_from_femoral_frame"), source);
+    return frames;
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
+}
+
+// Range of motion (`orthosim rom`): Table 5-5 side by side, a chart, the ROM map, and a 3-D view
+// of the first impingement of the chosen movement on the last run (the cam hip in the demo).
+Section rom_section(OutputSet& outputs, ReportContext& context) {
+  auto runs = outputs.with_schema("orthosim.rom");
+  std::vector<std::string> labels;
+  for (auto* r : runs) {
+    r->used = true;
+    labels.push_back(run_label(*r));
+  }
+  std::vector<std::string> movements;
+  for (const auto& m : runs.front()->json.value("motions", nlohmann::json::array())) movements.push_back(m.value("name", ""));
+  std::vector<std::string> headers = {"movement"};
+  for (const auto& l : labels) {
+    headers.push_back(l + " ROM (deg)");
+    headers.push_back(l + " 1° steps");
+  }
+  if (runs.size() == 2) headers.push_back("difference (deg)");
+  headers.push_back(labels.back() + " clock");
+  headers.push_back(labels.back() + " structures");
+  std::vector<std::vector<std::string>> rows;
+  std::vector<Series> series;
+  for (const auto& l : labels) series.push_back({l, {}});
+  for (const auto& name : movements) {
+    std::vector<std::string> row = {rom::movement_title(name)};
+    std::vector<double> values;
+    for (std::size_t k = 0; k < runs.size(); ++k) {
+      const nlohmann::json* m = find_motion(runs[k]->json, name);
+      const double v = m ? number(*m, "rom_deg") : std::nan("");
+      const bool impinged = m && m->value("impinged", true);
+      row.push_back(impinged ? format_number(v) : "> " + format_number(v));
+      row.push_back(m ? format_number(number(*m, "rom_deg_seed_steps")) : "—");
+      series[k].values.push_back(v);
+      values.push_back(v);
+    }
+    if (runs.size() == 2) row.push_back(format_number(values[1] - values[0]));
+    const nlohmann::json* last = find_motion(runs.back()->json, name);
+    std::string clock = "—", structures = "no impingement";
+    if (last && last->contains("impingement") && (*last)["impingement"].is_object()) {
+      const auto& imp = (*last)["impingement"];
+      clock = imp.value("clock", "—");
+      structures.clear();
+      for (const auto& st : imp.value("structures", nlohmann::json::array())) {
+        structures += (structures.empty() ? "" : "; ") + st.get<std::string>();
+      }
+    }
+    row.push_back(clock);
+    row.push_back(structures);
+    rows.push_back(std::move(row));
+  }
+  std::string html = html_table(headers, rows, "rom-table");
+  html += html_paragraph(
+      "ROM is the refined angle of first bony contact (touching threshold in the run's parameters; exact "
+      "narrow phase); \"1° steps\" is the dissertation's method, the last free whole step (Table 5-5). "
+      "Clock: acetabular clock face, 12 o'clock superior, 3 o'clock anterior on both sides.",
+      "note");
+  std::vector<std::string> titles;
+  for (const auto& n : movements) titles.push_back(n);
+  html += "<div class=\"charts\">" +
+          svg_bar_chart(titles, series, {.title = "Range of motion per movement", .y_label = "degrees", .width = 640});
+  // ROM maps written beside a rom.json (map.svg) are inlined as they are.
+  for (auto* r : runs) {
+    const fs::path dir = (outputs.root / r->relative_path).parent_path();
+    std::error_code ec;
+    if (fs::is_regular_file(dir / "map.svg", ec)) {
+      std::string svg = read_file(dir / "map.svg");
+      const auto start = svg.find("<svg");
+      if (start != std::string::npos) html += "<figure>" + svg.substr(start) + "<figcaption>ROM map, " +
+                                              escape_xml(run_label(*r)) + " hip (map.csv beside rom.json)</figcaption></figure>";
+    }
+  }
+  html += "</div>";
+  // 3-D view at the first impingement of ir90 (or the first impinging movement) on the last run.
+  if (context.include_3d) {
+    OutputDocument& run = *runs.back();
+    const fs::path doc_dir = (outputs.root / run.relative_path).parent_path();
+    const auto pelvis = load_mesh(resolve(input_path(run.json, "pelvis"), outputs.root, doc_dir));
+    const auto femur = load_mesh(resolve(input_path(run.json, "femur"), outputs.root, doc_dir));
+    const auto frames = frames_of(run.json, run.relative_path);
+    const nlohmann::json* chosen = find_motion(run.json, "ir90");
+    if (!chosen || !chosen->value("impinged", false)) {
+      chosen = nullptr;
+      for (const auto& m : run.json.value("motions", nlohmann::json::array())) {
+        if (m.value("impinged", false) && m.contains("impingement") && m["impingement"].is_object()) {
+          chosen = &m;
+          break;
+        }
+      }
+    }
+    if (pelvis && femur && frames && chosen && (*chosen)["impingement"].is_object()) {
+      const auto& a = (*chosen)["impingement"]["angles"];
+      const anatomy::JointAngles angles{number(a, "flexion_deg", 0), number(a, "abduction_deg", 0), number(a, "rotation_deg", 0)};
+      const Eigen::Isometry3d pelvis_from_femur = frames->pelvis_from_femur(angles);
+      std::vector<Eigen::Vector3d> contacts;
+      for (const auto& p : read_contacts(doc_dir / "contacts.csv", chosen->value("name", ""))) {
+        contacts.push_back(frames->pelvis_from_pelvic_frame * p);
+      }
+      ++context.viewers;
+      html += "<h3>First impingement in 3-D</h3>" +
+              viewer_figure("rom-view",
+                            fmt::format("{} hip at the first impingement of {} ({} deg): pelvis, femur and the contact points",
+                                        run_label(run), rom::movement_title(chosen->value("name", "")),
+                                        format_number(number(*chosen, "rom_deg"))),
+                            {{"pelvis", &*pelvis, Eigen::Isometry3d::Identity(), {0.86f, 0.80f, 0.70f, 1.0f}},
+                             {"femur", &*femur, pelvis_from_femur, {0.55f, 0.72f, 0.92f, 1.0f}}},
+                            {{"contacts", contacts, {0.9f, 0.1f, 0.1f, 1.0f}, 5.0f}});
+    }
+  }
+  std::string files;
+  for (auto* r : runs) files += (files.empty() ? "" : ", ") + r->relative_path;
+  return {"rom", "Range of motion and impingement (Table 5-5)", html + "<p class=\"note\">From " + escape_xml(files) + ".</p>"};
+}
+
+// Resection plan (`orthosim resect`): regions, closed loop, safety numbers and a 3-D view of the
+// resection volume on the femur.
+Section resection_section(OutputDocument& doc, const fs::path& root, ReportContext& context) {
+  doc.used = true;
+  const auto& j = doc.json;
+  std::string html = html_paragraph(fmt::format(
+      "Method: {}. Total resection volume {} mm³ in {} region(s).", j.value("method", "?"),
+      format_number(number(j, "total_volume_mm3")), j.value("regions", nlohmann::json::array()).size()));
+  if (j.contains("message") && j["message"].is_string()) html += html_paragraph(j["message"].get<std::string>());
+  std::vector<std::vector<std::string>> regions;
+  int k = 1;
+  for (const auto& r : j.value("regions", nlohmann::json::array())) {
+    regions.push_back({fmt::format("region {}", k++), format_number(number(r, "volume_mm3")),
+                       format_number(number(r, "max_depth_mm")), r.value("clock", "—")});
+  }
+  if (!regions.empty()) html += html_table({"region", "volume (mm³)", "max depth (mm)", "clock"}, regions, "resection-regions");
+  std::vector<std::vector<std::string>> loop;
+  for (const auto& c : j.value("closed_loop", nlohmann::json::array())) {
+    loop.push_back({rom::movement_title(c.value("motion", "")), format_number(number(c, "target_deg")),
+                    format_number(number(c, "before_deg")), format_number(number(c, "after_deg"))});
+  }
+  if (!loop.empty()) {
+    html += "<h3>Closed loop: ROM re-simulated on the resected femur</h3>" +
+            html_table({"movement", "target (deg)", "before (deg)", "after (deg)"}, loop, "resection-closed-loop");
+  }
+  std::vector<std::vector<std::string>> safety;
+  for (const char* key : {"alpha_deg", "neck_area_mm2"}) {
+    if (j.contains(key) && j[key].is_object()) {
+      safety.push_back({key == std::string("alpha_deg") ? "alpha angle (deg)" : "minimum neck cross-section (mm²)",
+                        format_number(number(j[key], "before")), format_number(number(j[key], "after"))});
+    }
+  }
+  if (!safety.empty()) html += html_table({"", "before", "after"}, safety, "resection-safety");
+  if (context.include_3d) {
+    const fs::path dir = (root / doc.relative_path).parent_path();
+    const auto femur = load_mesh(resolve("femur_resected.stl", root, dir));
+    const auto volume = load_mesh(resolve("resection.stl", root, dir));
+    if (femur && volume && !volume->triangles.empty()) {
+      ++context.viewers;
+      html += "<h3>Resection volume on the femur</h3>" +
+              viewer_figure("resection-view", "Resected femur (blue) and the bone to remove (red), femur coordinates",
+                            {{"resected femur", &*femur, Eigen::Isometry3d::Identity(), {0.55f, 0.72f, 0.92f, 1.0f}},
+                             {"resection volume", &*volume, Eigen::Isometry3d::Identity(), {0.9f, 0.2f, 0.15f, 1.0f}}},
+                            {});
+    }
+  }
+  return {"resection", "Resection plan, verified by re-simulation", html + from_file(doc)};
+}
+
 }  // namespace
 
-std::vector<Section> render_sections(OutputSet& outputs, ReportContext& /*context*/) {
+std::vector<Section> render_sections(OutputSet& outputs, ReportContext& context) {
   std::vector<Section> sections;
   for (auto* doc : outputs.with_schema("orthosim.summary")) sections.push_back(summary_section(*doc));
+  if (!outputs.with_schema("orthosim.rom").empty()) sections.push_back(rom_section(outputs, context));
+  for (auto* doc : outputs.with_schema("orthosim.resection")) sections.push_back(resection_section(*doc, outputs.root, context));
   for (auto* doc : outputs.with_schema("orthosim.register_study")) sections.push_back(registration_section(*doc));
   for (auto* doc : outputs.with_schema("orthosim.us_calibration")) sections.push_back(calibration_section(*doc));
   if (!outputs.with_schema("orthosim.verify_impingement").empty()) sections.push_back(verification_section(outputs));
