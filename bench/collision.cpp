@@ -10,10 +10,10 @@
 // steps about the joint centre with the 0.1 mm touching threshold (stop at the first
 // impingement, as the ROM search does). FCL has no touching threshold: its sweep is run with
 // collide (penetration only) and with distance (d < 0.1 mm, the dissertation's semantics).
-// Counters `fcl_over_ours` give the ratio of FCL's time to ours measured in this run.
+// Counters `fcl_over_ours` give the ratio of FCL's CPU time to ours measured in this run.
 #include <benchmark/benchmark.h>
 
-#include <chrono>
+#include <ctime>
 #include <cmath>
 #include <map>
 #include <memory>
@@ -100,7 +100,7 @@ const Fixture& ball_and_socket() {
     x.pelvis = orthosim::mesh::make_spherical_shell(V::Zero(), kHeadRadius + kJointSpace, kHeadRadius + kJointSpace + 4,
                                                      286, 90.0);
     // Femur: head (UV sphere) and a neck of radius 10 along −z.
-    x.femur = orthosim::mesh::make_uv_sphere(V::Zero(), kHeadRadius, 170, 140);
+    x.femur = orthosim::mesh::make_uv_sphere(V::Zero(), kHeadRadius, 180, 150);
     append_neck(x.femur, 10.0, -std::sqrt(kHeadRadius * kHeadRadius - 100.0) + 0.5, -75.0, 132);
     x.p = oc::make_body(x.pelvis, body_options());
     x.f = oc::make_body(x.femur, body_options());
@@ -147,9 +147,15 @@ std::map<std::string, double>& ours() {
   return m;
 }
 
-double seconds_per_iteration(const std::chrono::steady_clock::duration& total, benchmark::IterationCount n) {
-  return std::chrono::duration<double>(total).count() / static_cast<double>(n);
+/// Thread CPU time (s): the ratios are taken on CPU time, which the other jobs on a shared
+/// machine disturb far less than wall time (Google Benchmark's "CPU" column).
+double cpu_now() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
+
+double seconds_per_iteration(double total, benchmark::IterationCount n) { return total / static_cast<double>(n); }
 
 fcl::Transform3d to_fcl(const Iso& t) {
   fcl::Transform3d x = fcl::Transform3d::Identity();
@@ -162,7 +168,7 @@ fcl::Transform3d to_fcl(const Iso& t) {
 
 void BM_Build_Ours(benchmark::State& state) {
   const Fixture& fx = ball_and_socket();
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = cpu_now();
   std::size_t bytes = 0;
   for (auto _ : state) {
     auto p = oc::make_body(fx.pelvis, body_options());
@@ -170,7 +176,7 @@ void BM_Build_Ours(benchmark::State& state) {
     bytes = p->tree().memory_bytes() + f->tree().memory_bytes();
     benchmark::DoNotOptimize(p);
   }
-  ours()["build"] = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  ours()["build"] = seconds_per_iteration(cpu_now() - t0, state.iterations());
   const double facets = static_cast<double>(fx.pelvis.triangle_count() + fx.femur.triangle_count());
   state.counters["facets"] = facets;
   state.counters["tree_bytes_per_facet"] = static_cast<double>(bytes) / facets;
@@ -180,13 +186,13 @@ void BM_Build_Ours(benchmark::State& state) {
 
 void BM_Build_FCL(benchmark::State& state) {
   const Fixture& fx = ball_and_socket();
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = cpu_now();
   for (auto _ : state) {
     auto p = make_fcl(fx.pelvis);
     auto f = make_fcl(fx.femur);
     benchmark::DoNotOptimize(p);
   }
-  const double t = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["fcl_over_ours"] = t / ours()["build"];
 }
 
@@ -200,19 +206,22 @@ const char* pose_name(int which) { return which == 0 ? "separated" : which == 1 
 void BM_Collide_Ours(benchmark::State& state) {
   const Fixture& fx = ball_and_socket();
   const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
-  oc::CollisionRequest rq;  // exact, 0.1 mm, all leaf pairs (no early stop)
+  oc::CollisionRequest rq;  // exact, 0.1 mm
+  rq.stop_at_first = state.range(1) != 0;  // 1: the ROM step search's question ("any contact?")
   oc::CollisionResult r;
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = cpu_now();
   for (auto _ : state) {
     r = oc::collide(*fx.p, *fx.f, pose, rq);
     benchmark::DoNotOptimize(r);
   }
-  ours()[std::string("collide_") + pose_name(static_cast<int>(state.range(0)))] =
-      seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  if (!rq.stop_at_first)
+    ours()[std::string("collide_") + pose_name(static_cast<int>(state.range(0)))] =
+        seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["impinging"] = r.impinging;
+  state.counters["contacts"] = static_cast<double>(r.contact_count);
   state.counters["node_pairs"] = static_cast<double>(r.stats.node_pairs_tested);
   state.counters["leaf_pairs"] = static_cast<double>(r.stats.leaf_pairs);
-  state.SetLabel(pose_name(static_cast<int>(state.range(0))));
+  state.SetLabel(std::string(pose_name(static_cast<int>(state.range(0)))) + (rq.stop_at_first ? " stop_at_first" : " all contacts"));
 }
 
 void BM_Collide_FCL(benchmark::State& state) {
@@ -221,7 +230,7 @@ void BM_Collide_FCL(benchmark::State& state) {
   fcl::CollisionObjectd a(fx.fp, fcl::Transform3d::Identity());
   fcl::CollisionObjectd b(fx.ff, to_fcl(pose));
   bool hit = false;
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = cpu_now();
   for (auto _ : state) {
     fcl::CollisionRequestd rq;
     fcl::CollisionResultd rs;
@@ -229,7 +238,7 @@ void BM_Collide_FCL(benchmark::State& state) {
     hit = rs.isCollision();
     benchmark::DoNotOptimize(hit);
   }
-  const double t = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["colliding"] = hit;
   state.counters["fcl_over_ours"] = t / ours()[std::string("collide_") + pose_name(static_cast<int>(state.range(0)))];
   state.SetLabel(pose_name(static_cast<int>(state.range(0))));
@@ -238,17 +247,22 @@ void BM_Collide_FCL(benchmark::State& state) {
 void BM_Distance_Ours(benchmark::State& state) {
   const Fixture& fx = ball_and_socket();
   const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
+  const int variant = static_cast<int>(state.range(1));
+  oc::DistanceRequest rq;
+  if (variant == 1) rq.absolute_tolerance_mm = 0.01;
+  if (variant == 2) rq.upper_bound_mm = 1.0;
   oc::DistanceResult r;
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = cpu_now();
   for (auto _ : state) {
-    r = oc::distance(*fx.p, *fx.f, pose);
+    r = oc::distance(*fx.p, *fx.f, pose, rq);
     benchmark::DoNotOptimize(r);
   }
-  ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0)))] =
-      seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
-  state.counters["distance_mm"] = r.distance_mm;
+  ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0))) + std::to_string(variant)] =
+      seconds_per_iteration(cpu_now() - t0, state.iterations());
+  state.counters["distance_mm"] = std::isfinite(r.distance_mm) ? r.distance_mm : -1.0;
   state.counters["node_pairs"] = static_cast<double>(r.stats.node_pairs_tested);
-  state.SetLabel(pose_name(static_cast<int>(state.range(0))));
+  state.SetLabel(std::string(pose_name(static_cast<int>(state.range(0)))) +
+                 (variant == 0 ? " exact" : variant == 1 ? " tolerance 0.01 mm" : " within 1 mm (-1: beyond)"));
 }
 
 void BM_Distance_FCL(benchmark::State& state) {
@@ -256,19 +270,21 @@ void BM_Distance_FCL(benchmark::State& state) {
   const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
   fcl::CollisionObjectd a(fx.fp, fcl::Transform3d::Identity());
   fcl::CollisionObjectd b(fx.ff, to_fcl(pose));
+  const int variant = static_cast<int>(state.range(1));
   double d = 0;
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = cpu_now();
   for (auto _ : state) {
     fcl::DistanceRequestd rq;
+    if (variant == 1) rq.abs_err = 0.01;
     fcl::DistanceResultd rs;
-    fcl::distance(&a, &b, rq, rs);
-    d = rs.min_distance;
+    d = fcl::distance(&a, &b, rq, rs);
     benchmark::DoNotOptimize(d);
   }
-  const double t = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["distance_mm"] = d;
-  state.counters["fcl_over_ours"] = t / ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0)))];
-  state.SetLabel(pose_name(static_cast<int>(state.range(0))));
+  state.counters["fcl_over_ours"] =
+      t / ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0))) + std::to_string(variant)];
+  state.SetLabel(std::string(pose_name(static_cast<int>(state.range(0)))) + (variant == 0 ? " exact" : " abs_err 0.01 mm"));
 }
 
 // ---------------- six-movement sweep ----------------
@@ -279,7 +295,7 @@ void BM_Sweep_Ours(benchmark::State& state) {
   rq.stop_at_first = true;
   std::size_t poses = 0, impinged = 0;
   std::uint64_t pairs = 0;
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = cpu_now();
   for (auto _ : state) {
     poses = impinged = 0;
     pairs = 0;
@@ -294,7 +310,7 @@ void BM_Sweep_Ours(benchmark::State& state) {
         }
       }
   }
-  ours()["sweep"] = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
+  ours()["sweep"] = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["poses"] = static_cast<double>(poses);
   state.counters["impingements"] = static_cast<double>(impinged);
   state.counters["node_pairs_per_pose"] = static_cast<double>(pairs) / static_cast<double>(poses);
@@ -306,21 +322,26 @@ void BM_Sweep_Ours(benchmark::State& state) {
 void BM_Sweep_FCL(benchmark::State& state) {
   const Fixture& fx = ball_and_socket();
   const bool use_distance = state.range(0) != 0;
+  // FCL's distance takes tens of ms per pose here: the distance sweep is timed on every 10th
+  // pose (and the last of each movement) and scaled to the full sweep (`full_sweep_estimate_s`).
+  const std::size_t stride = use_distance ? 10 : 1;
   fcl::CollisionObjectd a(fx.fp, fcl::Transform3d::Identity());
-  std::size_t poses = 0, impinged = 0;
-  const auto t0 = std::chrono::steady_clock::now();
+  std::size_t poses = 0, impinged = 0, all_poses = 0;
+  for (const auto& mv : fx.movements) all_poses += mv.size();
+  const auto t0 = cpu_now();
   for (auto _ : state) {
     poses = impinged = 0;
     for (const auto& mv : fx.movements)
-      for (const Iso& pose : mv) {
+      for (std::size_t i = 0; i < mv.size(); ++i) {
+        if (i % stride != 0 && i + 1 != mv.size()) continue;
+        const Iso& pose = mv[i];
         ++poses;
         fcl::CollisionObjectd b(fx.ff, to_fcl(pose));
         bool hit;
         if (use_distance) {
           fcl::DistanceRequestd rq;
           fcl::DistanceResultd rs;
-          fcl::distance(&a, &b, rq, rs);
-          hit = rs.min_distance < kThreshold;
+          hit = fcl::distance(&a, &b, rq, rs) < kThreshold;
         } else {
           fcl::CollisionRequestd rq;
           fcl::CollisionResultd rs;
@@ -333,9 +354,11 @@ void BM_Sweep_FCL(benchmark::State& state) {
         }
       }
   }
-  const double t = seconds_per_iteration(std::chrono::steady_clock::now() - t0, state.iterations());
-  state.counters["poses"] = static_cast<double>(poses);
+  const double t = seconds_per_iteration(cpu_now() - t0, state.iterations()) *
+                   static_cast<double>(all_poses) / static_cast<double>(poses);
+  state.counters["poses_timed"] = static_cast<double>(poses);
   state.counters["impingements"] = static_cast<double>(impinged);
+  state.counters["full_sweep_estimate_s"] = t;
   state.counters["fcl_over_ours"] = t / ours()["sweep"];
   state.SetLabel(use_distance ? "distance < 0.1 mm (touching semantics)" : "collide (penetration only)");
 }
@@ -344,10 +367,10 @@ void BM_Sweep_FCL(benchmark::State& state) {
 
 BENCHMARK(BM_Build_Ours)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Build_FCL)->Unit(benchmark::kMillisecond)->Iterations(3);
-BENCHMARK(BM_Collide_Ours)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Collide_Ours)->ArgsProduct({{0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Collide_FCL)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_Distance_Ours)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_Distance_FCL)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond)->Iterations(5);
+BENCHMARK(BM_Distance_Ours)->ArgsProduct({{0, 1, 2}, {0, 1, 2}})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Distance_FCL)->ArgsProduct({{0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->Iterations(3);
 BENCHMARK(BM_Sweep_Ours)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Sweep_FCL)->Arg(0)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Sweep_FCL)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(1);

@@ -99,10 +99,12 @@ Sphere enclosing_sphere(std::span<const Sphere> spheres) {
   ritter.radius = radius_about(ritter.centre, spheres);
 
   // Bădoiu–Clarkson: step towards the farthest point with step 1/(k+1); converges to the
-  // smallest enclosing ball. Started at Ritter's centre, a few dozen steps tighten it.
+  // smallest enclosing ball. Started at Ritter's centre: a dozen steps for the small child sets
+  // of the hierarchy (more cost build time for little radius), more for large sets.
   Sphere best = ritter;
   Eigen::Vector3d c = ritter.centre;
-  for (int k = 1; k <= 24; ++k) {
+  const int steps = spheres.size() <= 8 ? 12 : 32;
+  for (int k = 1; k <= steps; ++k) {
     const Sphere* f = nullptr;
     double fd = -1;
     for (const Sphere& s : spheres) {

@@ -37,26 +37,34 @@ class Builder {
   /// A parent enclosing `members` (≥ 2), split into a balanced subtree when larger than
   /// max_children. Returns the parent's index.
   std::uint32_t make_parent(std::vector<std::uint32_t>& members, bool is_intermediate, std::uint8_t level) {
+    return make_parent(members, 0, members.size(), is_intermediate, level);
+  }
+
+ private:
+  /// The parent of members[begin, end), reordering that range in place.
+  std::uint32_t make_parent(std::vector<std::uint32_t>& members, std::size_t begin, std::size_t end,
+                            bool is_intermediate, std::uint8_t level) {
+    const std::size_t m = end - begin;
     std::vector<std::uint32_t> children;
-    if (max_children_ == 0 || members.size() <= max_children_) {
-      children = members;
+    if (max_children_ == 0 || m <= max_children_) {
+      children.assign(members.begin() + static_cast<std::ptrdiff_t>(begin),
+                      members.begin() + static_cast<std::ptrdiff_t>(end));
     } else {
       // Fewest groups that a subtree of max_children fan-out can hold: full nodes at the
       // bottom, no chains of half-empty intermediates.
       std::size_t capacity = max_children_;
-      while (capacity * max_children_ < members.size()) capacity *= max_children_;
-      const std::size_t parts = (members.size() + capacity - 1) / capacity;
-      std::vector<std::vector<std::uint32_t>> groups;
-      split(members, 0, members.size(), std::max<std::size_t>(2, parts), groups);
-      for (auto& g : groups) {
-        if (g.size() == 1) {
-          children.push_back(g.front());
+      while (capacity * max_children_ < m) capacity *= max_children_;
+      const std::size_t parts = std::max<std::size_t>(2, (m + capacity - 1) / capacity);
+      std::vector<std::size_t> cuts{begin};
+      split(members, begin, end, parts, cuts);
+      for (std::size_t g = 0; g + 1 < cuts.size(); ++g) {
+        if (cuts[g + 1] - cuts[g] == 1) {
+          children.push_back(members[cuts[g]]);
         } else {
-          children.push_back(make_parent(g, true, level));
+          children.push_back(make_parent(members, cuts[g], cuts[g + 1], true, level));
         }
       }
     }
-    node_level_ = static_cast<std::uint8_t>(is_intermediate ? (level | 0x80) : level);
     if (is_intermediate) ++intermediate;
     WorkNode node;
     node.child_begin = static_cast<std::uint32_t>(pool.size());
@@ -71,20 +79,19 @@ class Builder {
       node.r_max = std::max(node.r_max, work[c].r_max);
     }
     node.sphere = geometry::enclosing_sphere(spheres_);
-    node.level = node_level_;
+    node.level = static_cast<std::uint8_t>(is_intermediate ? (level | 0x80) : level);
     work.push_back(node);
     return static_cast<std::uint32_t>(work.size() - 1);
   }
 
- private:
   /// Splits members[begin, end) into `parts` groups by median cuts along the longest axis of
-  /// the centres' bounding box (balanced, spatially compact groups).
-  void split(std::vector<std::uint32_t>& members, std::size_t begin, std::size_t end,
-             std::size_t parts, std::vector<std::vector<std::uint32_t>>& groups) {
+  /// the centres' bounding box (balanced, spatially compact groups); appends each group's end
+  /// to `cuts`.
+  void split(std::vector<std::uint32_t>& members, std::size_t begin, std::size_t end, std::size_t parts,
+             std::vector<std::size_t>& cuts) {
     const std::size_t n = end - begin;
     if (parts <= 1 || n <= 1) {
-      groups.emplace_back(members.begin() + static_cast<std::ptrdiff_t>(begin),
-                          members.begin() + static_cast<std::ptrdiff_t>(end));
+      cuts.push_back(end);
       return;
     }
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
@@ -103,13 +110,12 @@ class Builder {
                      [&](std::uint32_t a, std::uint32_t b) {
                        return work[a].sphere.centre[axis] < work[b].sphere.centre[axis];
                      });
-    split(members, begin, mid, left_parts, groups);
-    split(members, mid, end, parts - left_parts, groups);
+    split(members, begin, mid, left_parts, cuts);
+    split(members, mid, end, parts - left_parts, cuts);
   }
 
   std::size_t max_children_;
   std::vector<Sphere> spheres_;
-  std::uint8_t node_level_ = 0;
 };
 
 float round_up(double x) {
@@ -178,36 +184,49 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
   std::vector<std::pair<std::uint64_t, std::uint32_t>> cells;
   std::vector<char> merged;
   std::vector<std::uint32_t> group;
+  std::vector<Eigen::Vector3d> sorted_centres;
+  std::vector<std::uint64_t> sorted_keys;
+  std::vector<std::uint32_t> position_of;
   for (int i = 0; level.size() > 1; ++i) {
     const double d = options.d0_mm * std::ldexp(1.0, i);
     const double d2 = d * d;
     const Eigen::Vector3d origin = lo - Eigen::Vector3d::Constant(2 * d);
+    // Sort the level by grid cell and copy the centres into that order, so that a gather
+    // scans contiguous memory (the gather dominated the build when it chased WorkNodes).
     cells.clear();
     for (std::uint32_t k = 0; k < level.size(); ++k)
       cells.emplace_back(cell_key(b.work[level[k]].sphere.centre, origin, d), k);
     std::sort(cells.begin(), cells.end());
-    merged.assign(level.size(), 0);
+    sorted_centres.resize(cells.size());
+    sorted_keys.resize(cells.size());
+    position_of.resize(cells.size());
+    for (std::size_t q = 0; q < cells.size(); ++q) {
+      sorted_centres[q] = b.work[level[cells[q].second]].sphere.centre;
+      sorted_keys[q] = cells[q].first;
+      position_of[cells[q].second] = static_cast<std::uint32_t>(q);
+    }
+    merged.assign(level.size(), 0);  // indexed by sorted position
     std::vector<std::uint32_t> next;
     for (std::uint32_t s = 0; s < level.size(); ++s) {
-      if (merged[s]) continue;
+      if (merged[position_of[s]]) continue;
       const Eigen::Vector3d cs = b.work[level[s]].sphere.centre;
-      const std::uint64_t key = cell_key(cs, origin, d);
+      const std::uint64_t key = sorted_keys[position_of[s]];
       const auto kx = key >> 42, ky = (key >> 21) & 0x1FFFFF, kz = key & 0x1FFFFF;
       group.clear();
       for (std::uint64_t x = kx - 1; x <= kx + 1; ++x)
-        for (std::uint64_t y = ky - 1; y <= ky + 1; ++y)
-          for (std::uint64_t z = kz - 1; z <= kz + 1; ++z) {
-            const std::uint64_t k = (x << 42) | (y << 21) | z;
-            auto it = std::lower_bound(cells.begin(), cells.end(), std::make_pair(k, 0u));
-            for (; it != cells.end() && it->first == k; ++it) {
-              const std::uint32_t m = it->second;
-              if (merged[m]) continue;
-              if ((b.work[level[m]].sphere.centre - cs).squaredNorm() <= d2) {
-                merged[m] = 1;
-                group.push_back(level[m]);
-              }
+        for (std::uint64_t y = ky - 1; y <= ky + 1; ++y) {
+          // The three z-cells of a (x, y) column are adjacent in the sorted order.
+          const std::uint64_t k0 = (x << 42) | (y << 21) | (kz - 1);
+          const std::uint64_t k1 = (x << 42) | (y << 21) | (kz + 1);
+          auto q = static_cast<std::size_t>(std::lower_bound(sorted_keys.begin(), sorted_keys.end(), k0) - sorted_keys.begin());
+          for (; q < sorted_keys.size() && sorted_keys[q] <= k1; ++q) {
+            if (merged[q]) continue;
+            if ((sorted_centres[q] - cs).squaredNorm() <= d2) {
+              merged[q] = 1;
+              group.push_back(level[cells[q].second]);
             }
           }
+        }
       // The seed is within 0 of itself, so it is always in its own group.
       if (group.size() == 1) {
         next.push_back(group.front());  // a lone node moves up unchanged
