@@ -212,7 +212,7 @@ void BM_Collide_Ours(benchmark::State& state) {
   const auto t0 = cpu_now();
   for (auto _ : state) {
     r = oc::collide(*fx.p, *fx.f, pose, rq);
-    benchmark::DoNotOptimize(r);
+    benchmark::DoNotOptimize(&r);
   }
   if (!rq.stop_at_first)
     ours()[std::string("collide_") + pose_name(static_cast<int>(state.range(0)))] =
@@ -236,7 +236,7 @@ void BM_Collide_FCL(benchmark::State& state) {
     fcl::CollisionResultd rs;
     fcl::collide(&a, &b, rq, rs);
     hit = rs.isCollision();
-    benchmark::DoNotOptimize(hit);
+    benchmark::DoNotOptimize(&hit);
   }
   const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["colliding"] = hit;
@@ -255,7 +255,7 @@ void BM_Distance_Ours(benchmark::State& state) {
   const auto t0 = cpu_now();
   for (auto _ : state) {
     r = oc::distance(*fx.p, *fx.f, pose, rq);
-    benchmark::DoNotOptimize(r);
+    benchmark::DoNotOptimize(&r);
   }
   ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0))) + std::to_string(variant)] =
       seconds_per_iteration(cpu_now() - t0, state.iterations());
@@ -278,7 +278,7 @@ void BM_Distance_FCL(benchmark::State& state) {
     if (variant == 1) rq.abs_err = 0.01;
     fcl::DistanceResultd rs;
     d = fcl::distance(&a, &b, rq, rs);
-    benchmark::DoNotOptimize(d);
+    benchmark::DoNotOptimize(&d);
   }
   const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["distance_mm"] = d;

@@ -8,6 +8,8 @@
 #include <fmt/format.h>
 
 #include "command.hpp"
+#include "orthosim/anatomy/frames.hpp"
+#include "orthosim/anatomy/landmarks.hpp"
 #include "orthosim/collision/collision.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
@@ -27,6 +29,10 @@ struct ImpingeOptions {
   std::string contacts;
   bool json = false;
   double d0 = 10.0;
+  // Anatomical pose (Fig. 5-10): landmarks and joint angles instead of a pose file.
+  std::string landmarks;
+  std::string side;
+  double flexion = 0, abduction = 0, rotation = 0;
 };
 
 /// POSE.json: {"pelvis_from_femur": [[4 numbers] x 4]} (row-major, mm).
@@ -63,13 +69,31 @@ void run(const ImpingeOptions& o) {
 
   const mesh::TriangleMesh pelvis_mesh = mesh::read_mesh(o.pelvis);
   const mesh::TriangleMesh femur_mesh = mesh::read_mesh(o.femur);
-  const Eigen::Isometry3d pose = o.pose.empty() ? Eigen::Isometry3d::Identity() : read_pose(o.pose);
+  Eigen::Isometry3d pose = o.pose.empty() ? Eigen::Isometry3d::Identity() : read_pose(o.pose);
+  collision::BodyOptions pelvis_options, femur_options;
+  pelvis_options.d0_mm = femur_options.d0_mm = o.d0;
+  nlohmann::json anatomical;
+  if (!o.landmarks.empty()) {
+    // Femur posed by joint angles about the hip centre: FHC on HC (§5.2, neutral = frames
+    // superimposed); the centres also enable radial-interval pruning.
+    anatomy::HipFrameOptions fo;
+    if (!o.side.empty()) fo.side = anatomy::parse_side(o.side);
+    const auto frames = anatomy::build_hip_frames(anatomy::read_landmarks(o.landmarks), fo, &pelvis_mesh, &femur_mesh);
+    pose = frames.pelvis_from_femur({o.flexion, o.abduction, o.rotation});
+    pelvis_options.rotation_centre = frames.hip_centre_mm;
+    femur_options.rotation_centre = frames.head_centre_mm;
+    for (const auto& w : frames.warnings) std::cerr << "orthosim: warning: " << w << "\n";
+    anatomical = {{"side", anatomy::to_string(frames.side)},
+                  {"flexion_deg", o.flexion},
+                  {"abduction_deg", o.abduction},
+                  {"rotation_deg", o.rotation},
+                  {"hip_centre_estimated", frames.hip_centre_estimated},
+                  {"head_centre_estimated", frames.head_centre_estimated}};
+  }
 
-  collision::BodyOptions bo;
-  bo.d0_mm = o.d0;
   const auto t0 = std::chrono::steady_clock::now();
-  const auto pelvis = collision::make_body(pelvis_mesh, bo);
-  const auto femur = collision::make_body(femur_mesh, bo);
+  const auto pelvis = collision::make_body(pelvis_mesh, pelvis_options);
+  const auto femur = collision::make_body(femur_mesh, femur_options);
   const auto t1 = std::chrono::steady_clock::now();
   const auto r = collision::collide(*pelvis, *femur, pose, rq);
   const auto t2 = std::chrono::steady_clock::now();
@@ -91,8 +115,10 @@ void run(const ImpingeOptions& o) {
     nlohmann::json doc = make_output_document("orthosim.impinge/1");
     doc["inputs"] = nlohmann::json::array({describe_input(o.pelvis), describe_input(o.femur)});
     if (!o.pose.empty()) doc["inputs"].push_back(describe_input(o.pose));
+    if (!o.landmarks.empty()) doc["inputs"].push_back(describe_input(o.landmarks));
     doc["parameters"] = {{"mode", o.mode}, {"touching_threshold_mm", o.threshold}, {"d0_mm", o.d0},
                          {"pelvis_from_femur", matrix4_to_json(pose)}};
+    if (!anatomical.is_null()) doc["parameters"]["anatomical_pose"] = anatomical;
     doc["impinging"] = r.impinging;
     doc["touching"] = r.touching;
     doc["penetrating"] = r.penetrating;
@@ -128,8 +154,15 @@ void register_impinge(CLI::App& root) {
       "impinge", "Impingement between two bone models at a pose (§5.2): touching, penetrating, distance, contacts");
   cmd->add_option("--pelvis", opts->pelvis, "pelvis surface model (STL, OBJ, PLY, VTP; mm)")->required();
   cmd->add_option("--femur", opts->femur, "femur surface model (mm)")->required();
-  cmd->add_option("--pelvis-from-femur", opts->pose,
-                  "POSE.json {\"pelvis_from_femur\": 4x4 row-major, mm}; default: the meshes as they lie");
+  auto* pose_opt = cmd->add_option("--pelvis-from-femur", opts->pose,
+                                   "POSE.json {\"pelvis_from_femur\": 4x4 row-major, mm}; default: the meshes as they lie");
+  auto* lm = cmd->add_option("--landmarks", opts->landmarks,
+                             "landmarks (.mrk.json or CSV: ASIS_L/R, PT_L/R, HC, FHC, FE_MED, FE_LAT): pose by joint angles");
+  lm->excludes(pose_opt);
+  cmd->add_option("--side", opts->side, "left or right (default: inferred from the landmarks)")->needs(lm);
+  cmd->add_option("--flexion", opts->flexion, "flexion, degrees (with --landmarks)")->needs(lm);
+  cmd->add_option("--abduction", opts->abduction, "abduction, degrees (with --landmarks)")->needs(lm);
+  cmd->add_option("--rotation", opts->rotation, "internal rotation, degrees (with --landmarks)")->needs(lm);
   cmd->add_option("--mode", opts->mode, "narrow phase: exact (default) or seed (the dissertation's Fig. 5-8)");
   cmd->add_option("--threshold", opts->threshold, "touching threshold in mm (default 0.1, §5.2)");
   cmd->add_option("--d0", opts->d0, "eq. 5-1 merging distance d0 in mm (default 10)");
