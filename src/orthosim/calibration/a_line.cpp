@@ -64,16 +64,21 @@ void envelope(std::span<const double> samples, std::size_t first, std::size_t la
               std::vector<double>& out) {
   out.assign(last > first ? last - first : 0, 0.0);
   const double baseline = format.baseline;
-  const auto f = static_cast<std::ptrdiff_t>(first);
+  // The signal relative to the baseline over the window plus the filters' support (zero outside
+  // the A-line), so that the loops below index without bounds tests.
+  const auto support = static_cast<std::ptrdiff_t>(kernel_half_length(format, options));
+  thread_local std::vector<double> pad;
+  pad.resize(out.size() + 2 * static_cast<std::size_t>(support));
+  const auto origin = static_cast<std::ptrdiff_t>(first) - support;
+  for (std::size_t j = 0; j < pad.size(); ++j) pad[j] = centred(samples, origin + static_cast<std::ptrdiff_t>(j), baseline);
+
   if (options.envelope == Envelope::rectify_lowpass) {
     const std::vector<double> kernel = lowpass_kernel(format, options);
-    const auto half = static_cast<std::ptrdiff_t>(kernel.size() / 2);
+    for (double& v : pad) v = std::abs(v);
     for (std::size_t j = 0; j < out.size(); ++j) {
-      const std::ptrdiff_t c = f + static_cast<std::ptrdiff_t>(j);
+      const double* x = pad.data() + j;  // x[support] is sample first + j
       double sum = 0.0;
-      for (std::ptrdiff_t m = -half; m <= half; ++m) {
-        sum += kernel[static_cast<std::size_t>(m + half)] * std::abs(centred(samples, c + m, baseline));
-      }
+      for (std::size_t m = 0; m < kernel.size(); ++m) sum += kernel[m] * x[m];
       out[j] = sum;
     }
     return;
@@ -91,21 +96,20 @@ void envelope(std::span<const double> samples, std::size_t first, std::size_t la
   // echo that jitter, not the echo, would pick the maximum.
   const int box = std::max(1, static_cast<int>(std::lround(format.sampling_rate_mhz / options.carrier_mhz)) | 1);
   const std::ptrdiff_t bh = box / 2;
-  std::vector<double> raw(out.size() + 2 * static_cast<std::size_t>(bh), 0.0);
+  thread_local std::vector<double> raw;
+  raw.resize(out.size() + 2 * static_cast<std::size_t>(bh));
   for (std::size_t j = 0; j < raw.size(); ++j) {
-    const std::ptrdiff_t c = f - bh + static_cast<std::ptrdiff_t>(j);
+    // raw[j] is sample first − bh + j, i.e. pad index j + support − bh (≥ half).
+    const double* x = pad.data() + j + static_cast<std::size_t>(support - bh);
     double h = 0.0;
-    for (int n = 1; n <= half; n += 2) {
-      h += kernel[static_cast<std::size_t>(n)] *
-           (centred(samples, c - n, baseline) - centred(samples, c + n, baseline));
-    }
-    const double x = centred(samples, c, baseline);
-    raw[j] = std::sqrt(x * x + h * h);
+    for (int n = 1; n <= half; n += 2) h += kernel[static_cast<std::size_t>(n)] * (x[-n] - x[n]);
+    raw[j] = std::sqrt(x[0] * x[0] + h * h);
   }
+  double sum = 0.0;
+  for (std::ptrdiff_t m = 0; m < box; ++m) sum += raw[static_cast<std::size_t>(m)];
   for (std::size_t j = 0; j < out.size(); ++j) {
-    double sum = 0.0;
-    for (std::ptrdiff_t m = 0; m < box; ++m) sum += raw[j + static_cast<std::size_t>(m)];
-    out[j] = sum / box;
+    out[j] = sum / box;  // running sum of raw[j .. j + box)
+    if (j + 1 < out.size()) sum += raw[j + static_cast<std::size_t>(box)] - raw[j];
   }
 }
 
