@@ -21,14 +21,15 @@ const calibration::UsSession& session() {
 
 void BM_CalibrateSession30Frames(benchmark::State& state) {
   const auto& s = session();
-  double rms = 0.0;
   for (auto _ : state) {
     const calibration::SessionCalibration c = calibration::calibrate_session(s);
-    rms = c.calibration.rms_after_mm;
-    benchmark::DoNotOptimize(rms);
+    // A pointer, not the double: GCC 12 with DoNotOptimize(double&) ("+m,r") corrupts the value.
+    benchmark::DoNotOptimize(c.calibration.offset_mm.data());
   }
+  const calibration::SessionCalibration c = calibration::calibrate_session(s);
   state.counters["frames"] = static_cast<double>(s.frames.size());
-  state.counters["rms_after_mm"] = rms;
+  state.counters["rms_before_mm"] = c.calibration.rms_before_mm;
+  state.counters["rms_after_mm"] = c.calibration.rms_after_mm;
 }
 BENCHMARK(BM_CalibrateSession30Frames)->Unit(benchmark::kMicrosecond);
 
@@ -40,7 +41,7 @@ void BM_LevenbergMarquardtOnly(benchmark::State& state) {
   options.sphere_centre_mm = calibration::calibrate_session(s).centre_mm;
   for (auto _ : state) {
     const auto r = calibration::calibrate_us_probe(obs, options);
-    benchmark::DoNotOptimize(r.offset_mm);
+    benchmark::DoNotOptimize(r.offset_mm.data());
   }
   state.counters["frames"] = static_cast<double>(obs.size());
 }
@@ -56,7 +57,7 @@ void echo_throughput(benchmark::State& state, calibration::Envelope envelope) {
     const auto& f = s.frames[i++ % s.frames.size()];
     const auto echo = calibration::detect_echo(f.samples, s.window, s.format, options, scratch);
     found += echo.found();
-    benchmark::DoNotOptimize(echo.peak_sample);
+    benchmark::DoNotOptimize(&echo);
   }
   state.counters["alines_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["window_samples"] = static_cast<double>(s.window.width);

@@ -281,6 +281,14 @@ TEST(UsSessionCli, BadInputExitsWithTwoAndNamesTheField) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--initial: expected three numbers"), std::string::npos) << r.err;
 
+  // Simulator parameters are checked too.
+  r = test::run_cli("simulate us-session --max-incidence 70 --out " + (dir / "x.json").string());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("us-session: --max-incidence must lie in [0, 50) degrees"), std::string::npos) << r.err;
+  r = test::run_cli("simulate us-session --true-offset 1,2,x --out " + (dir / "x.json").string());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_FALSE(std::filesystem::exists(dir / "x.json"));
+
   // A CSV session needs a centre.
   {
     std::ofstream csv(dir / "s.csv");
