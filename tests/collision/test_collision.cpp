@@ -67,6 +67,39 @@ TEST(Collision, SphereSphereDistanceAndDepthWithinChordError) {
   }
 }
 
+// Seed mode on overlapping spheres: penetration is seen (pelvis vertices behind femur faces) and
+// its depth never exceeds the true overlap; an STL-style soup (unwelded corners) gives the exact
+// mode the same penetration depth as the welded mesh.
+TEST(Collision, SeedModeSeesOverlapAndSoupsGiveTheSameDepth) {
+  const auto m1 = test::icosphere(V::Zero(), 20, 4);
+  const auto m2 = test::icosphere(V::Zero(), 15, 4);
+  const auto p = make_body(m1), f = make_body(m2);
+  const Iso pose = translation(V(34.0, 0.3, -0.2));  // 1 mm overlap of the true spheres
+  CollisionRequest rq;
+  rq.mode = NarrowPhase::seed;
+  const auto s = collide(*p, *f, pose, rq);
+  EXPECT_TRUE(s.penetrating);
+  EXPECT_GT(s.penetration.depth_mm, 0.0);
+  EXPECT_LE(s.penetration.depth_mm, 1.0 + 1e-9);
+  EXPECT_LT(s.min_signed_distance_mm, 0.0);
+  auto soup = [](const mesh::TriangleMesh& m) {
+    mesh::TriangleMesh out;
+    for (std::size_t t = 0; t < m.triangle_count(); ++t) {
+      const auto b = static_cast<std::int32_t>(out.vertices.size());
+      for (int k = 0; k < 3; ++k) out.vertices.push_back(m.corner(t, k));
+      out.triangles.push_back({b, b + 1, b + 2});
+    }
+    return out;
+  };
+  CollisionRequest ex;
+  ex.want_penetration_depth = true;
+  const auto welded = collide(*p, *f, pose, ex);
+  const auto unwelded = collide(*make_body(soup(m1)), *make_body(soup(m2)), pose, ex);
+  EXPECT_TRUE(welded.penetrating);
+  EXPECT_NEAR(welded.penetration.depth_mm, unwelded.penetration.depth_mm, 1e-12);
+  EXPECT_GT(welded.penetration.depth_mm, 0.5);
+}
+
 TEST(Collision, SphereAbovePlaneAtKnownHeights) {
   const auto plane = test::plane_grid(60, 60);  // 1 mm cells, normal +z
   const double r = 10;
