@@ -573,7 +573,7 @@ class PlyReader {
       const bool is_face = e == face_element_;
       if (is_vertex) {
         if (el.count > static_cast<std::uint64_t>(std::numeric_limits<std::int32_t>::max())) {
-          fail("too many vertices");
+          fail(fmt::format("PLY header declares {} vertices, more than the {} supported", el.count, std::numeric_limits<std::int32_t>::max()));
         }
         mesh_.vertices.reserve(el.count);
       }
@@ -644,7 +644,7 @@ class PlyReader {
       const bool is_vertex = e == vertex_element_;
       const bool is_face = e == face_element_;
       if (is_vertex && el.count > static_cast<std::uint64_t>(std::numeric_limits<std::int32_t>::max())) {
-        fail("too many vertices");
+        fail(fmt::format("PLY header declares {} vertices, more than the {} supported", el.count, std::numeric_limits<std::int32_t>::max()));
       }
       // Each element takes at least two bytes of text: bound the reservation by the data size.
       const std::uint64_t plausible = std::min<std::uint64_t>(el.count, body.size() / 2 + 1);
@@ -969,6 +969,14 @@ Eigen::Vector3f unit_normal(const TriangleMesh& mesh, std::size_t t) {
 std::string encode_stl_binary(const TriangleMesh& mesh) {
   if (mesh.triangles.size() > std::numeric_limits<std::uint32_t>::max()) {
     throw InputError("binary STL", "too many triangles for a binary STL");
+  }
+  constexpr double kFloatMax = static_cast<double>(std::numeric_limits<float>::max());
+  for (std::size_t v = 0; v < mesh.vertices.size(); ++v) {
+    if (!(mesh.vertices[v].cwiseAbs().maxCoeff() <= kFloatMax)) {
+      throw InputError("binary STL", fmt::format("vertex {} is outside the float range STL stores "
+                                                 "(write PLY or OBJ instead)",
+                                                 v + 1));
+    }
   }
   std::string out;
   out.reserve(kStlHeader + kStlFacet * mesh.triangles.size());

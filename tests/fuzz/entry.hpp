@@ -1,0 +1,108 @@
+#pragma once
+// The fuzzing entry points (issue 10), shared by the libFuzzer targets (tests/fuzz/fuzz_*.cpp,
+// built with -DORTHOSIM_FUZZ=ON) and the corpus replay test (tests/mesh/test_fuzz_corpus.cpp):
+// bytes go through the parser the CLI uses; the only acceptable outcomes are a parsed result or
+// an orthosim::Error. Anything else (another exception, a crash, a sanitizer report, a broken
+// invariant below, which aborts) is a bug.
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "orthosim/anatomy/landmarks.hpp"
+#include "orthosim/core/error.hpp"
+#include "orthosim/core/transform.hpp"
+#include "orthosim/mesh/checks.hpp"
+#include "orthosim/mesh/io.hpp"
+#include "orthosim/mesh/measures.hpp"
+#include "orthosim/mesh/weld.hpp"
+
+namespace orthosim::fuzz {
+
+/// The targets, named as their corpus folders tests/fuzz/corpus/<name>/.
+inline const std::vector<std::string>& target_names() {
+  static const std::vector<std::string> names = {"stl", "obj", "ply", "vtp", "markups", "landmarks_csv", "pose"};
+  return names;
+}
+
+[[noreturn]] inline void invariant_broken(const char* what) {
+  std::fprintf(stderr, "fuzz invariant broken: %s\n", what);
+  std::abort();
+}
+
+/// After a successful parse: the downstream steps of `mesh info` / `mesh prepare` (weld,
+/// checks, orientation) must not fail other than by orthosim::Error, and writing then reading
+/// in the same format must give the same mesh (exactly for the double-precision formats).
+inline void exercise_mesh(const mesh::TriangleMesh& m, mesh::MeshFormat format) {
+  using namespace orthosim::mesh;
+  const MeshEncoding encoding = format == MeshFormat::stl   ? MeshEncoding::stl_binary
+                                : format == MeshFormat::obj ? MeshEncoding::obj
+                                : format == MeshFormat::ply ? MeshEncoding::ply_binary
+                                                            : MeshEncoding::vtp_ascii;
+  try {
+    const TriangleMesh back = parse_mesh(encode_mesh(m, encoding), format, "roundtrip");
+    if (back.triangle_count() != m.triangle_count()) invariant_broken("round trip changed the triangle count");
+    if (format != MeshFormat::stl && (back.vertices != m.vertices || back.triangles != m.triangles)) {
+      invariant_broken("double-precision round trip changed the mesh");
+    }
+  } catch (const Error&) {
+    // STL stores float32: a valid double mesh may not survive (out of float range, or corners
+    // that collapse); refusing it is correct.
+    if (format != MeshFormat::stl) invariant_broken("a parsed mesh could not be read back");
+  }
+  TriangleMesh welded = m;
+  const WeldReport r = weld(welded);
+  if (r.vertices_after > r.vertices_before || r.triangles_after > r.triangles_before) {
+    invariant_broken("weld grew the mesh");
+  }
+  const MeshCheck check = check_mesh(welded);
+  (void)check;
+  (void)edge_length_stats(welded);
+  try {
+    orient(welded, "fuzz");
+  } catch (const Error&) {
+  }
+}
+
+/// Feeds `bytes` to the parser of `target`. Returns on success or orthosim::Error.
+inline void run_target(std::string_view target, std::string_view bytes) {
+  try {
+    if (target == "stl" || target == "obj" || target == "ply" || target == "vtp") {
+      const mesh::MeshFormat format = target == "stl"   ? mesh::MeshFormat::stl
+                                      : target == "obj" ? mesh::MeshFormat::obj
+                                      : target == "ply" ? mesh::MeshFormat::ply
+                                                        : mesh::MeshFormat::vtp;
+      exercise_mesh(mesh::parse_mesh(bytes, format, "fuzz." + std::string(target)), format);
+    } else if (target == "markups") {
+      anatomy::LandmarkReadNotes notes;
+      const auto lm = anatomy::parse_markups_json(std::string(bytes), "fuzz.mrk.json", &notes);
+      if (lm.size() == 0) invariant_broken("markups parsed to no landmarks");
+    } else if (target == "landmarks_csv") {
+      const auto lm = anatomy::parse_landmarks_csv(std::string(bytes), "fuzz.csv");
+      if (lm.size() == 0) invariant_broken("CSV parsed to no landmarks");
+    } else if (target == "pose") {
+      // As read_transform_file does: JSON when it parses as JSON, else the CSV row form.
+      nlohmann::json j;
+      bool is_json = true;
+      try {
+        j = nlohmann::json::parse(bytes);
+      } catch (const nlohmann::json::exception&) {
+        is_json = false;
+      }
+      if (is_json) {
+        (void)parse_matrix4_json(j, "fuzz.json");
+      } else {
+        (void)parse_matrix4_csv_row(std::string(bytes), "fuzz.csv");
+      }
+    } else {
+      invariant_broken("unknown fuzz target");
+    }
+  } catch (const Error& e) {
+    if (std::string_view(e.what()).empty()) invariant_broken("an error without a message");
+  }
+}
+
+}  // namespace orthosim::fuzz
