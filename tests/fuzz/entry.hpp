@@ -1,5 +1,5 @@
 #pragma once
-// The fuzzing entry points (issue 10), shared by the libFuzzer targets (tests/fuzz/fuzz_*.cpp,
+// The fuzzing entry points (issue 10), shared by the libFuzzer targets (tests/fuzz/<target>.cpp → fuzz_<target>,
 // built with -DORTHOSIM_FUZZ=ON) and the corpus replay test (tests/mesh/test_fuzz_corpus.cpp):
 // bytes go through the parser the CLI uses; the only acceptable outcomes are a parsed result or
 // an orthosim::Error. Anything else (another exception, a crash, a sanitizer report, a broken

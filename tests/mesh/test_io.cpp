@@ -139,6 +139,20 @@ TEST(MeshIo, DefectsAreInputErrorsNamingTheSourceAndTheDefect) {
   EXPECT_EQ(msg("v 0 0 0\n", MeshFormat::obj), "in.x: contains no triangles");
 }
 
+TEST(MeshIo, PlyFaceIndicesMustBeIntegersAndVtpPolysNeedPoints) {
+  const std::string ply =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+      "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1.5 2\n";
+  EXPECT_NE(message_of([&] { parse_mesh(ply, MeshFormat::ply, "f.ply"); }).find("line 13: malformed number '1.5'"),
+            std::string::npos);
+  const std::string vtp =
+      "<VTKFile type=\"PolyData\"><PolyData><Piece NumberOfPoints=\"3000000000\"><Polys><DataArray "
+      "Name=\"connectivity\" format=\"ascii\">0 1 2999999999</DataArray><DataArray Name=\"offsets\" "
+      "format=\"ascii\">3</DataArray></Polys></Piece></PolyData></VTKFile>";
+  EXPECT_EQ(message_of([&] { parse_mesh(vtp, MeshFormat::vtp, "p.vtp"); }),
+            "p.vtp: a Piece has Polys but no Points before them");
+}
+
 TEST(MeshIo, HeaderCountsAreNotTrustedForAllocation) {
   // A PLY claiming 2^40 vertices with a few bytes of data must fail on the count, not allocate.
   const std::string ply =

@@ -80,6 +80,10 @@ TEST(Remesh, RejectsABadLimitAndAnAbsurdResult) {
   EXPECT_THROW(remesh_max_edge(m, -4.0), InputError);
   EXPECT_THROW(remesh_max_edge(m, 1e-4), InputError);  // ≈ 10^13 triangles
   EXPECT_EQ(m.triangle_count(), 12u);
+  m.triangles.push_back({0, 0, 1});
+  EXPECT_THROW(remesh_max_edge(m, 40.0), InputError);  // weld first
+  m.triangles.back() = {0, 1, 8};
+  EXPECT_THROW(remesh_max_edge(m, 40.0), InputError);
 }
 
 }  // namespace

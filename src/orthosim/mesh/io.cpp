@@ -565,9 +565,6 @@ class PlyReader {
         fail(fmt::format("PLY header declares {} {} elements but only {} bytes of data follow",
                          el.count, el.name, remaining));
       }
-      if (minimum == 0 && el.count > 0 && el.properties.empty() && (e == vertex_element_ || e == face_element_)) {
-        fail("PLY element '" + el.name + "' has no properties");
-      }
       if (minimum == 0) continue;  // an element without properties occupies no bytes
       const bool is_vertex = e == vertex_element_;
       const bool is_face = e == face_element_;
@@ -672,7 +669,12 @@ class PlyReader {
           if (indices) polygon_.clear();
           for (long long k = 0; k < *count; ++k) {
             const std::string_view t = next_token(el, i);
-            const auto value = parse_double(t);
+            std::optional<double> value;
+            if (ply_is_integer(prop.type)) {
+              if (const auto integer = parse_integer(t)) value = static_cast<double>(*integer);
+            } else {
+              value = parse_double(t);
+            }
             if (!value) fail(where() + ": malformed number " + quote(t) + " in " + el.name);
             if (indices) polygon_.push_back(face_index(*value, i));
           }
@@ -813,6 +815,7 @@ TriangleMesh parse_vtp(std::string_view text, const std::string& source, double 
   std::vector<std::string> stack;
   std::size_t piece_offset = 0;  // vertices of earlier <Piece>s
   std::size_t piece_points = 0;
+  bool piece_has_points = false;
   std::vector<double> numbers;
   std::vector<long long> connectivity, offsets;
   std::vector<std::int32_t> polygon;
@@ -872,6 +875,7 @@ TriangleMesh parse_vtp(std::string_view text, const std::string& source, double 
       const auto count = n ? parse_integer(*n) : std::optional<long long>(0);
       if (!count || *count < 0) throw InputError(source, "Piece has a malformed NumberOfPoints");
       piece_points = static_cast<std::size_t>(*count);
+      piece_has_points = false;
     } else if (tag.name == "DataArray" && parent == "Points") {
       read_numbers(tag, tag_offset, numbers, false);
       const std::string* comps = tag.attribute("NumberOfComponents");
@@ -887,6 +891,7 @@ TriangleMesh parse_vtp(std::string_view text, const std::string& source, double 
       for (std::size_t i = 0; i < piece_points; ++i) {
         mesh.vertices.push_back(scaled(numbers[3 * i], numbers[3 * i + 1], numbers[3 * i + 2], factor));
       }
+      piece_has_points = true;
     } else if (tag.name == "DataArray" && parent == "Polys") {
       const std::string* name = tag.attribute("Name");
       if (name && *name == "connectivity") {
@@ -906,6 +911,7 @@ TriangleMesh parse_vtp(std::string_view text, const std::string& source, double 
     // End of a Polys block is handled when its closing tag arrives: peek by checking stack.
     if (tag.name == "DataArray" && parent == "Polys" && !offsets.empty() && !connectivity.empty()) {
       // Both arrays present (in either order): build the polygons now.
+      if (!piece_has_points) throw InputError(source, "a Piece has Polys but no Points before them");
       saw_polys = true;
       long long start = 0;
       for (std::size_t c = 0; c < offsets.size(); ++c) {

@@ -27,6 +27,17 @@ RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm) {
   report.triangles_before = mesh.triangles.size();
   report.vertices_before = mesh.vertices.size();
   const double limit2 = max_edge_mm * max_edge_mm;
+  const auto n = static_cast<std::int32_t>(mesh.vertices.size());
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+    const auto& tri = mesh.triangles[t];
+    for (const std::int32_t i : tri) {
+      if (i < 0 || i >= n) throw InputError("mesh", fmt::format("face {} has vertex index {} out of range", t + 1, i));
+    }
+    // A repeated corner has no edge to split consistently with its neighbours: weld first.
+    if (tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2]) {
+      throw InputError("mesh", fmt::format("face {} repeats a corner; weld the mesh before remeshing", t + 1));
+    }
+  }
 
   // Refuse before working when the result would be absurdly large: bisection to the limit
   // makes about 2·(L/limit)² triangles out of one whose longest edge is L.
