@@ -1,0 +1,191 @@
+// `orthosim rom`: the six §5.2 movements (and more) on a pelvis and a femur, Table 5-5 style.
+#include <chrono>
+#include <fmt/format.h>
+#include <iostream>
+#include <sstream>
+
+#include "command.hpp"
+#include "orthosim/core/atomic_file.hpp"
+#include "orthosim/core/error.hpp"
+#include "orthosim/core/provenance.hpp"
+#include "orthosim/rom/hip_setup.hpp"
+#include "orthosim/rom/rom_map.hpp"
+#include "orthosim/rom/rom_output.hpp"
+
+namespace orthosim::cli {
+namespace {
+
+struct RomArgs {
+  std::string pelvis, femur, landmarks, side, units = "mm", out, map, compare, label, compare_label,
+      mode = "exact";
+  std::vector<std::string> motions;
+  std::vector<std::string> paths;
+  double step = 1.0, limit = 180.0, threshold = 0.1, tolerance = 0.01;
+  bool no_refine = false;
+  bool quiet = false;
+};
+
+std::vector<std::string> split_list(const std::vector<std::string>& items) {
+  std::vector<std::string> out;
+  for (const auto& item : items) {
+    std::stringstream ss(item);
+    std::string part;
+    while (std::getline(ss, part, ',')) if (!part.empty()) out.push_back(part);
+  }
+  return out;
+}
+
+void run_rom(const RomArgs& a) {
+  rom::HipFiles files{a.pelvis, a.femur, a.landmarks, parse_length_unit(a.units)};
+  rom::RomOptions options;
+  options.search.step_deg = a.step;
+  options.search.limit_deg = a.limit;
+  options.search.refine = !a.no_refine;
+  options.search.threshold_mm = a.threshold;
+  options.search.tolerance_deg = a.tolerance;
+  if (a.mode == "exact") options.mode = collision::NarrowPhase::exact;
+  else if (a.mode == "seed") options.mode = collision::NarrowPhase::seed;
+  else throw InputError("--mode", "unknown mode '" + a.mode + "' (expected exact or seed)");
+  if (!(a.threshold >= 0) || !std::isfinite(a.threshold)) throw InputError("--threshold", "must be >= 0");
+
+  // Motions first: a bad name or a bad keyframe file is reported before any heavy work.
+  std::vector<rom::Motion> motions;
+  std::vector<std::string> names = split_list(a.motions);
+  if (names.empty() || (names.size() == 1 && names[0] == "six")) names = rom::six_movement_names();
+  if (names.size() == 1 && names[0] == "all") {
+    names = rom::six_movement_names();
+    names.push_back("fadir");
+  }
+  for (const auto& n : names) motions.push_back(rom::builtin_motion(n, "--motions"));
+  for (const auto& p : a.paths) motions.push_back(rom::parse_keyframe_path_json(read_file(p), p));
+  std::optional<std::pair<rom::MapAxis, rom::MapAxis>> map_axes;
+  if (!a.map.empty()) map_axes = rom::parse_map_spec(a.map, "--map");
+  std::optional<std::vector<rom::TableRow>> compare_rows;
+  if (!a.compare.empty()) {
+    nlohmann::json doc;
+    try {
+      doc = nlohmann::json::parse(read_file(a.compare));
+    } catch (const nlohmann::json::parse_error& e) {
+      throw InputError(a.compare, std::string("invalid JSON: ") + e.what());
+    }
+    compare_rows = rom::table_rows(doc, a.compare);
+  }
+
+  const rom::LoadedHip loaded = rom::load_hip(files);
+  for (const auto& n : loaded.notes) std::cerr << "orthosim: note: " << a.landmarks << ": " << n << "\n";
+  const auto t0 = std::chrono::steady_clock::now();
+  anatomy::HipFrameOptions fo;
+  if (!a.side.empty()) fo.side = anatomy::parse_side(a.side);
+  const auto hip = rom::prepare_hip(loaded.pelvis, loaded.femur, loaded.landmarks, fo, options,
+                                    a.pelvis, a.femur);
+  for (const auto& w : hip->model.frames.warnings) std::cerr << "orthosim: warning: " << w << "\n";
+
+  std::vector<rom::MotionResult> results;
+  for (const auto& m : motions) results.push_back(rom::simulate_motion(hip->model, m, options));
+  std::optional<rom::RomMap> map;
+  double map_ms = 0;
+  if (map_axes) {
+    const auto tm = std::chrono::steady_clock::now();
+    map = rom::compute_rom_map(hip->model, map_axes->first, map_axes->second, options);
+    map_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - tm).count();
+  }
+  const double total_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+
+  nlohmann::json doc = make_output_document("orthosim.rom/1");
+  doc["inputs"] = {{"pelvis", describe_input(a.pelvis)},
+                   {"femur", describe_input(a.femur)},
+                   {"landmarks", describe_input(a.landmarks)}};
+  for (const auto& p : a.paths) doc["inputs"]["paths"].push_back(describe_input(p));
+  doc["seed"] = nullptr;  // deterministic: no randomness
+  doc["parameters"] = {{"side", anatomy::to_string(hip->model.frames.side)},
+                       {"step_deg", a.step},
+                       {"limit_deg", a.limit},
+                       {"refine", !a.no_refine},
+                       {"tolerance_deg", a.tolerance},
+                       {"threshold_mm", a.threshold},
+                       {"mode", a.mode},
+                       {"units", a.units},
+                       {"motions", names},
+                       {"map", a.map},
+                       {"head_radius_mm", hip->model.head_radius_mm},
+                       {"acetabulum_radius_mm", hip->model.acetabulum_radius_mm},
+                       {"structures_from", "geometric rules (docs/rom.md)"}};
+  doc["motions"] = nlohmann::json::array();
+  for (const auto& r : results) doc["motions"].push_back(rom::motion_json(r, !a.no_refine));
+  doc["frames"] = rom::frames_json(hip->model.frames);
+  doc["warnings"] = hip->model.frames.warnings;
+  nlohmann::json timing = {{"total", total_ms}, {"setup", hip->build_ms}};
+  for (const auto& r : results) timing[r.motion.name] = r.time_ms;
+  if (map) timing["map"] = map_ms;
+  doc["timing_ms"] = timing;
+  if (map) {
+    doc["map"] = {{"a", map->a.angle}, {"b", map->b.angle}, {"cells", map->free.size()},
+                  {"free_cells", map->free_count()}, {"csv", "map.csv"}, {"svg", "map.svg"}};
+  }
+
+  // Contacts of every first impingement, pelvic frame (for plots and the resection planner).
+  std::string contacts = "movement,pelvis_x_mm,pelvis_y_mm,pelvis_z_mm,femur_x_mm,femur_y_mm,femur_z_mm,signed_distance_mm\n";
+  for (const auto& r : results) {
+    if (!r.impingement) continue;
+    for (const auto& c : r.impingement->contacts) {
+      contacts += fmt::format("{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f}\n", r.motion.name,
+                              c.point_on_pelvis.x(), c.point_on_pelvis.y(), c.point_on_pelvis.z(),
+                              c.point_on_femur.x(), c.point_on_femur.y(), c.point_on_femur.z(),
+                              c.signed_distance_mm);
+    }
+  }
+  const auto rows = rom::table_rows(results);
+  const std::filesystem::path out(a.out);
+  const std::string label = a.label.empty() ? std::string() : a.label;
+  const std::string clabel = a.compare_label.empty() ? std::string("compare") : a.compare_label;
+  // Write everything only after every computation succeeded (no partial outputs).
+  ensure_output_directory(a.out);
+  write_json_atomically(out / "rom.json", doc);
+  write_text_atomically(out / "rom.csv", rom::rom_csv(rows, compare_rows ? &*compare_rows : nullptr, label, clabel));
+  write_text_atomically(out / "contacts.csv", contacts);
+  if (map) {
+    write_text_atomically(out / "map.csv", rom::rom_map_csv(*map));
+    write_text_atomically(out / "map.svg",
+                          rom::rom_map_svg(*map, fmt::format("Impingement-free {} x {} ({} hip)", map->a.angle,
+                                                             map->b.angle, anatomy::to_string(hip->model.frames.side))));
+  }
+  if (!a.quiet) {
+    std::cout << rom::rom_table_text(rows, compare_rows ? &*compare_rows : nullptr,
+                                     label.empty() ? "this" : label, clabel);
+    std::cout << fmt::format("total {:.1f} ms (setup {:.1f} ms), results in {}\n", total_ms, hip->build_ms,
+                             a.out);
+  }
+}
+
+void register_rom(CLI::App& root) {
+  auto args = std::make_shared<RomArgs>();
+  CLI::App* c = root.add_subcommand(
+      "rom", "Hip range of motion (§5.2): six movements from neutral, 1° steps then refinement to 0.01°, "
+             "impingement location; optional ROM map. Writes rom.json, rom.csv, contacts.csv [, map.csv, map.svg].");
+  c->add_option("--pelvis", args->pelvis, "pelvis mesh (STL/OBJ/PLY/VTP)")->required();
+  c->add_option("--femur", args->femur, "femur mesh")->required();
+  c->add_option("--landmarks", args->landmarks, "landmarks (.mrk.json or .csv): ASIS_L/R, PT_L/R, FE_MED/LAT, HC, FHC")
+      ->required();
+  c->add_option("--side", args->side, "left|right (default: from the landmarks)");
+  c->add_option("--units", args->units, "mesh units: mm|m");
+  c->add_option("--step", args->step, "search increment in degrees (default 1, the dissertation's)");
+  c->add_option("--limit", args->limit, "largest angle searched (degrees, default 180)");
+  c->add_option("--tolerance", args->tolerance, "refinement tolerance (degrees, default 0.01)");
+  c->add_option("--threshold", args->threshold, "touching threshold in mm (default 0.1, §5.2)");
+  c->add_option("--mode", args->mode, "narrow phase: exact|seed");
+  c->add_flag("--no-refine", args->no_refine, "report the 1° steps only");
+  c->add_option("--motions", args->motions,
+                "comma-separated: flexion,extension,adduction,abduction,er90,ir90,fadir | six | all");
+  c->add_option("--path", args->paths, "keyframe path JSON (repeatable)");
+  c->add_option("--map", args->map, "ROM map A:lo:hi:step,B:lo:hi:step (e.g. flexion:0:120:2,rotation:-60:60:2)");
+  c->add_option("--compare", args->compare, "a previous rom.json to put side by side (e.g. the healthy femur)");
+  c->add_option("--label", args->label, "name of this run's columns (e.g. cam)");
+  c->add_option("--compare-label", args->compare_label, "name of the compared run's columns (e.g. healthy)");
+  c->add_flag("--quiet", args->quiet, "do not print the table");
+  c->add_option("--out", args->out, "output directory")->required();
+  c->callback([args] { run_rom(*args); });
+}
+
+}  // namespace
+ORTHOSIM_REGISTER_COMMAND(register_rom);
+}  // namespace orthosim::cli

@@ -1,0 +1,84 @@
+#include "orthosim/rom/hip_setup.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <fmt/format.h>
+#include <limits>
+
+#include "orthosim/anatomy/landmarks.hpp"
+#include "orthosim/core/error.hpp"
+#include "orthosim/mesh/io.hpp"
+
+namespace orthosim::rom {
+
+LoadedHip load_hip(const HipFiles& files) {
+  LoadedHip h;
+  h.pelvis = mesh::read_mesh(files.pelvis, files.unit);
+  h.femur = mesh::read_mesh(files.femur, files.unit);
+  anatomy::LandmarkReadNotes notes;
+  h.landmarks = anatomy::read_landmarks(files.landmarks, &notes);
+  h.landmarks.set_source(files.landmarks.string());
+  h.notes = notes.notes;
+  return h;
+}
+
+namespace {
+
+double nearest(const mesh::TriangleMesh& m, const Eigen::Vector3d& p) {
+  double best = std::numeric_limits<double>::infinity();
+  for (const auto& v : m.vertices) best = std::min(best, (v - p).squaredNorm());
+  return std::sqrt(best);
+}
+
+Eigen::Vector3d centroid(const mesh::TriangleMesh& m) {
+  Eigen::Vector3d s = Eigen::Vector3d::Zero();
+  for (const auto& v : m.vertices) s += v;
+  return m.vertices.empty() ? s : Eigen::Vector3d(s / static_cast<double>(m.vertices.size()));
+}
+
+}  // namespace
+
+void check_not_swapped(const mesh::TriangleMesh& pelvis, const mesh::TriangleMesh& femur,
+                       const anatomy::Landmarks& l, const std::string& pelvis_name,
+                       const std::string& femur_name) {
+  const auto asis_l = l.find("ASIS_L"), asis_r = l.find("ASIS_R");
+  const auto pt_l = l.find("PT_L"), pt_r = l.find("PT_R");
+  if (!asis_l || !asis_r || !pt_l || !pt_r) return;  // the frames will name what is missing
+  const double to_pelvis = std::min(nearest(pelvis, *asis_l), nearest(pelvis, *asis_r));
+  const double to_femur = std::min(nearest(femur, *asis_l), nearest(femur, *asis_r));
+  const Eigen::Vector3d up = (0.5 * (*asis_l + *asis_r) - 0.5 * (*pt_l + *pt_r)).normalized();
+  const double pelvis_height = centroid(pelvis).dot(up);
+  const double femur_height = centroid(femur).dot(up);
+  if (to_femur < to_pelvis && femur_height > pelvis_height) {
+    throw InputError(pelvis_name + ", " + femur_name,
+                     fmt::format("the pelvis and femur files look swapped (the ASIS landmarks are "
+                                 "{:.1f} mm from the 'femur' and {:.1f} mm from the 'pelvis', and "
+                                 "the 'femur' lies {:.1f} mm higher)",
+                                 to_femur, to_pelvis, femur_height - pelvis_height));
+  }
+}
+
+std::unique_ptr<PreparedHip> prepare_hip(const mesh::TriangleMesh& pelvis, const mesh::TriangleMesh& femur,
+                                         const anatomy::Landmarks& landmarks,
+                                         const anatomy::HipFrameOptions& frame_options,
+                                         const RomOptions& options, const std::string& pelvis_name,
+                                         const std::string& femur_name) {
+  const auto t0 = std::chrono::steady_clock::now();
+  check_not_swapped(pelvis, femur, landmarks, pelvis_name, femur_name);
+  auto h = std::make_unique<PreparedHip>();
+  h->model.frames = anatomy::build_hip_frames(landmarks, frame_options, &pelvis, &femur);
+  collision::BodyOptions po, fo;
+  // Rotations about the hip centre keep every point's distance from it: radial pruning.
+  po.rotation_centre = h->model.frames.hip_centre_mm;
+  fo.rotation_centre = h->model.frames.head_centre_mm;
+  h->pelvis_body = collision::make_body(pelvis, po);
+  h->femur_body = collision::make_body(femur, fo);
+  h->evaluator = std::make_unique<CollisionEvaluator>(h->pelvis_body, h->femur_body);
+  h->model.evaluator = h->evaluator.get();
+  estimate_joint_radii(h->model, pelvis, femur);
+  check_neutral_pose(h->model, options, pelvis_name + ", " + femur_name);
+  h->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  return h;
+}
+
+}  // namespace orthosim::rom
