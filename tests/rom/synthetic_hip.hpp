@@ -15,6 +15,7 @@
 #include "orthosim/anatomy/landmarks.hpp"
 #include "orthosim/mesh/io.hpp"
 #include "orthosim/mesh/primitives.hpp"
+#include "orthosim/mesh/remesh.hpp"
 
 namespace orthosim::test {
 
@@ -33,7 +34,7 @@ inline void append(mesh::TriangleMesh& to, const mesh::TriangleMesh& from) {
   for (auto t : from.triangles) to.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
 }
 
-inline SyntheticHip make_synthetic_hip(double cup_inner = 26, int resolution = 192) {
+inline SyntheticHip make_synthetic_hip(double cup_inner = 26, int resolution = 128) {
   SyntheticHip h;
   h.cup_inner = cup_inner;
   // Shell opening towards −z, turned so that it opens towards +x (Ry(−90°): z → −x).
@@ -44,10 +45,18 @@ inline SyntheticHip make_synthetic_hip(double cup_inner = 26, int resolution = 1
   // An "iliac plate" above the cup, towards the ASIS: out of the neck's reach at every pose
   // (its points are ≥ 40 mm from the centre and medial, x ≤ −10), it makes the pelvis look like
   // one for the swapped-file check.
-  append(h.pelvis, mesh::make_box(Eigen::Vector3d(-60, -10, 40), Eigen::Vector3d(-10, 10, 130)));
+  mesh::TriangleMesh plate = mesh::make_box(Eigen::Vector3d(-60, -10, 40), Eigen::Vector3d(-10, 10, 130));
+  mesh::remesh_max_edge(plate, 4.0);
+  append(h.pelvis, plate);
   append(h.femur, mesh::make_icosphere(Eigen::Vector3d::Zero(), 24.0, 5));
-  append(h.femur, mesh::make_cylinder(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX(), h.neck_radius, 50.0, resolution));
-  append(h.femur, mesh::make_cylinder(Eigen::Vector3d(50, 0, 20), -Eigen::Vector3d::UnitZ(), 15.0, 250.0, 48));
+  // Cylinders are long thin triangles; split them to ≤ 2 mm edges as §5.2 prepares every model
+  // (< 4 mm), so that bounding spheres stay small.
+  mesh::TriangleMesh neck = mesh::make_cylinder(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX(), h.neck_radius, 50.0, resolution);
+  mesh::TriangleMesh shaft = mesh::make_cylinder(Eigen::Vector3d(50, 0, 20), -Eigen::Vector3d::UnitZ(), 15.0, 250.0, 48);
+  mesh::remesh_max_edge(neck, 2.0);
+  mesh::remesh_max_edge(shaft, 4.0);
+  append(h.femur, neck);
+  append(h.femur, shaft);
   auto& l = h.landmarks;
   l.add("ASIS_L", {35, -20, 120});
   l.add("ASIS_R", {-205, -20, 120});

@@ -173,8 +173,12 @@ TEST(RomCli, PlaybackReplaysASimulatedTrackedMotion) {
     EXPECT_NEAR(p["rotation_deg"].get<double>(), -8, 1e-4);
     // Beyond the closed-form angle (with a margin for the ±5° flexion/rotation, which turn the
     // neck about axes that keep it as far from the rim) the neck meets the rim.
-    if (std::abs(abduction[k]) < limit - 2) EXPECT_FALSE(p["impinging"].get<bool>()) << k;
-    if (std::abs(abduction[k]) > limit + 2) EXPECT_TRUE(p["impinging"].get<bool>()) << k;
+    if (std::abs(abduction[k]) < limit - 2) {
+      EXPECT_FALSE(p["impinging"].get<bool>()) << k;
+    }
+    if (std::abs(abduction[k]) > limit + 2) {
+      EXPECT_TRUE(p["impinging"].get<bool>()) << k;
+    }
   }
   EXPECT_TRUE(std::filesystem::exists(d / "pb" / "playback.csv"));
 }

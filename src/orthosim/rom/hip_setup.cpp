@@ -1,5 +1,6 @@
 #include "orthosim/rom/hip_setup.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fmt/format.h>
@@ -73,9 +74,12 @@ std::unique_ptr<PreparedHip> prepare_hip(const mesh::TriangleMesh& pelvis, const
   fo.rotation_centre = h->model.frames.head_centre_mm;
   h->pelvis_body = collision::make_body(pelvis, po);
   h->femur_body = collision::make_body(femur, fo);
-  h->evaluator = std::make_unique<CollisionEvaluator>(h->pelvis_body, h->femur_body);
-  h->model.evaluator = h->evaluator.get();
   estimate_joint_radii(h->model, pelvis, femur);
+  // Distance queries of the refinement stay below the joint space (see CollisionEvaluator).
+  const double joint_space = h->model.acetabulum_radius_mm - h->model.head_radius_mm;
+  const double bound = std::clamp(0.75 * joint_space, 2.0 * options.search.threshold_mm + 0.05, 2.0);
+  h->evaluator = std::make_unique<CollisionEvaluator>(h->pelvis_body, h->femur_body, bound);
+  h->model.evaluator = h->evaluator.get();
   check_neutral_pose(h->model, options, pelvis_name + ", " + femur_name);
   h->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return h;

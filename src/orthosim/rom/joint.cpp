@@ -112,7 +112,7 @@ Impingement describe_impingement(const JointModel& model, const Eigen::Isometry3
   req.touching_threshold_mm = options.search.threshold_mm;
   req.want_contacts = true;
   req.max_contacts = options.max_contacts;
-  req.want_distance = true;
+  req.want_penetration_depth = true;
   const collision::CollisionResult r = model.evaluator->evaluate(pelvis_from_femur, req);
   const anatomy::HipFrames& f = model.frames;
   const Eigen::Isometry3d pelvic_from_pelvis = f.pelvis_from_pelvic_frame.inverse();
@@ -181,7 +181,7 @@ MotionResult simulate_motion(const JointModel& model, const Motion& motion, cons
     collision::CollisionRequest req;
     req.mode = options.mode;
     req.touching_threshold_mm = options.search.threshold_mm;
-    req.want_distance = true;
+    req.want_penetration_depth = true;
     const double step_s = out.search.start_impinging ? 0.0 : out.search.first_impinging_step_deg;
     const auto at_step =
         model.evaluator->evaluate(model.frames.pelvis_from_femur(motion.at(step_s)), req);

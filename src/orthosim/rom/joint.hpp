@@ -106,17 +106,27 @@ Impingement describe_impingement(const JointModel& model, const Eigen::Isometry3
 ProbeFn make_probe(const JointModel& model, const Motion& motion, const RomOptions& options);
 
 /// The evaluator backed by the collision engine (collision/collision.hpp).
+///
+/// A distance request (want_distance without want_contacts) is answered by collide() for the
+/// flag plus collision::distance() with an upper bound (`distance_bound_mm`): on a hip the global
+/// minimum distance is the joint space between head and cup at every pose, which says nothing
+/// about the approaching impingement and is the most expensive query there is (every head leaf is
+/// near the cup). Bounded below the joint space, the head–cup pairs are pruned by their radial
+/// intervals and the distance found is the one at the impingement site (+inf while it is farther
+/// than the bound). Contact requests ask for the penetration depth as well.
 class CollisionEvaluator final : public PoseEvaluator {
  public:
   CollisionEvaluator(std::shared_ptr<const collision::Body> pelvis,
-                     std::shared_ptr<const collision::Body> femur)
-      : pelvis_(std::move(pelvis)), femur_(std::move(femur)) {}
+                     std::shared_ptr<const collision::Body> femur, double distance_bound_mm = 1.5)
+      : pelvis_(std::move(pelvis)), femur_(std::move(femur)), distance_bound_mm_(distance_bound_mm) {}
   collision::CollisionResult evaluate(const Eigen::Isometry3d& pelvis_from_femur,
                                       const collision::CollisionRequest& request) const override;
+  double distance_bound_mm() const { return distance_bound_mm_; }
 
  private:
   std::shared_ptr<const collision::Body> pelvis_;
   std::shared_ptr<const collision::Body> femur_;
+  double distance_bound_mm_;
 };
 
 }  // namespace orthosim::rom

@@ -16,7 +16,9 @@ SearchResult search_rom(const ProbeFn& probe, const SearchOptions& o) {
   }
   if (!(o.tolerance_deg > 0)) throw InputError("--tolerance", "the tolerance must be positive");
   SearchResult r;
-  const Probe at_start = probe(0.0, o.refine);
+  // The sweep only needs the impinging flag; the distance (an extra query) is asked for only at
+  // the two ends of the bracket and inside it.
+  const Probe at_start = probe(0.0, false);
   ++r.step_evaluations;
   if (at_start.impinging) {
     r.start_impinging = true;
@@ -25,20 +27,16 @@ SearchResult search_rom(const ProbeFn& probe, const SearchOptions& o) {
   }
   // The dissertation's sweep (§5.2): fixed increments until the first impingement.
   double free_s = 0;
-  Probe free_probe = at_start;
-  Probe hit_probe;
   double hit_s = -1;
   for (long k = 1;; ++k) {
     const double s = std::min(static_cast<double>(k) * o.step_deg, o.limit_deg);
-    const Probe p = probe(s, o.refine);
+    const Probe p = probe(s, false);
     ++r.step_evaluations;
     if (p.impinging) {
       hit_s = s;
-      hit_probe = p;
       break;
     }
     free_s = s;
-    free_probe = p;
     if (s >= o.limit_deg) break;
   }
   r.rom_deg_seed_steps = free_s;
@@ -58,13 +56,13 @@ SearchResult search_rom(const ProbeFn& probe, const SearchOptions& o) {
   // angle in a few probes on smooth surfaces (regula falsi, Illinois variant so that a stagnant
   // end does not slow it down), and bisection takes over otherwise.
   double lo = free_s, hi = hit_s;
-  double g_lo = free_probe.distance_mm - o.threshold_mm;
-  double g_hi = hit_probe.distance_mm - o.threshold_mm;
   int kept_side = 0;  // +1: lo kept last time, −1: hi kept
   auto evaluate = [&](double s) {
     ++r.refine_evaluations;
     return probe(s, true);
   };
+  double g_lo = evaluate(lo).distance_mm - o.threshold_mm;
+  double g_hi = evaluate(hi).distance_mm - o.threshold_mm;
   while (hi - lo > o.tolerance_deg * (1 + 1e-9) && r.refine_evaluations < o.max_refine_evaluations) {
     const double w = hi - lo;
     double c = 0.5 * (lo + hi);

@@ -18,8 +18,9 @@ struct Probe {
   double distance_mm = std::numeric_limits<double>::infinity();
 };
 
-/// Evaluates the pose at motion parameter s (degrees); `want_distance` asks for the exact minimum
-/// distance (used by the refinement's interpolation), otherwise only the impinging flag counts.
+/// Evaluates the pose at motion parameter s (degrees); `want_distance` asks for the minimum
+/// distance (used only by the refinement's interpolation; a probe may answer +inf beyond a bound
+/// of its own — then the refinement bisects), otherwise only the impinging flag counts.
 using ProbeFn = std::function<Probe(double s_deg, bool want_distance)>;
 
 struct SearchOptions {
