@@ -245,8 +245,14 @@ std::string input_path(const nlohmann::json& doc, const char* role) {
   return doc["inputs"][role].value("path", "");
 }
 
+// The array under `key`, or an empty one (by reference: pointers into it stay valid).
+const nlohmann::json& array_at(const nlohmann::json& doc, const char* key) {
+  static const nlohmann::json empty = nlohmann::json::array();
+  return doc.is_object() && doc.contains(key) && doc[key].is_array() ? doc[key] : empty;
+}
+
 const nlohmann::json* find_motion(const nlohmann::json& rom, const std::string& name) {
-  for (const auto& m : rom.value("motions", nlohmann::json::array())) {
+  for (const auto& m : array_at(rom, "motions")) {
     if (m.value("name", "") == name) return &m;
   }
   return nullptr;
@@ -293,19 +299,24 @@ std::optional<anatomy::HipFrames> frames_of(const nlohmann::json& rom, const std
 // of the first impingement of the chosen movement on the last run (the cam hip in the demo).
 Section rom_section(OutputSet& outputs, ReportContext& context) {
   auto runs = outputs.with_schema("orthosim.rom");
+  // The reference run (a folder named "healthy") first, so differences read "this − healthy"
+  // and the 3-D view shows the pathological hip.
+  std::stable_sort(runs.begin(), runs.end(), [](const OutputDocument* a, const OutputDocument* b) {
+    return (run_label(*a) == "healthy") > (run_label(*b) == "healthy");
+  });
   std::vector<std::string> labels;
   for (auto* r : runs) {
     r->used = true;
     labels.push_back(run_label(*r));
   }
   std::vector<std::string> movements;
-  for (const auto& m : runs.front()->json.value("motions", nlohmann::json::array())) movements.push_back(m.value("name", ""));
+  for (const auto& m : array_at(runs.front()->json, "motions")) movements.push_back(m.value("name", ""));
   std::vector<std::string> headers = {"movement"};
   for (const auto& l : labels) {
     headers.push_back(l + " ROM (deg)");
     headers.push_back(l + " 1° steps");
   }
-  if (runs.size() == 2) headers.push_back("difference (deg)");
+  if (runs.size() == 2) headers.push_back(labels[1] + " − " + labels[0] + " (deg)");
   headers.push_back(labels.back() + " clock");
   headers.push_back(labels.back() + " structures");
   std::vector<std::vector<std::string>> rows;
@@ -370,7 +381,7 @@ Section rom_section(OutputSet& outputs, ReportContext& context) {
     const nlohmann::json* chosen = find_motion(run.json, "ir90");
     if (!chosen || !chosen->value("impinged", false)) {
       chosen = nullptr;
-      for (const auto& m : run.json.value("motions", nlohmann::json::array())) {
+      for (const auto& m : array_at(run.json, "motions")) {
         if (m.value("impinged", false) && m.contains("impingement") && m["impingement"].is_object()) {
           chosen = &m;
           break;
