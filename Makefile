@@ -5,7 +5,7 @@ JOBS       ?= $(shell nproc)
 CMAKE_ARGS ?=
 BENCH_FILTER ?= .
 
-.PHONY: all deps configure build test test-asan demo bench fuzz fuzz-replay clean
+.PHONY: all deps configure build test test-asan demo bench fuzz clean
 
 all: build
 
@@ -47,6 +47,22 @@ bench: build
 	  printf '"%s": ' $$name >> $(BUILD)/bench.json.tmp; cat $(BUILD)/$$name.json >> $(BUILD)/bench.json.tmp; \
 	done; printf '}\n' >> $(BUILD)/bench.json.tmp; mv $(BUILD)/bench.json.tmp $(BUILD)/bench.json; \
 	echo "benchmarks written to $(BUILD)/bench.json" >&2
+
+# libFuzzer with ASan + UBSan (clang). Each target runs FUZZ_SECONDS on a working copy of its
+# corpus; new inputs that add coverage are merged back, minimised, into tests/fuzz/corpus/<t>/.
+FUZZ_SECONDS ?= 60
+BUILD_FUZZ   ?= build-fuzz
+fuzz: deps
+	cmake -S . -B $(BUILD_FUZZ) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
+	      -DORTHOSIM_FUZZ=ON -DORTHOSIM_SANITIZE=ON -DORTHOSIM_BUILD_BENCH=OFF $(CMAKE_ARGS)
+	cmake --build $(BUILD_FUZZ) -j $(JOBS) --target $$(for f in tests/fuzz/*.cpp; do printf 'fuzz_%s ' $$(basename $$f .cpp); done)
+	@set -e; for f in tests/fuzz/*.cpp; do t=$$(basename $$f .cpp); \
+	  mkdir -p tests/fuzz/corpus/$$t $(BUILD_FUZZ)/work/$$t; \
+	  echo "== fuzz_$$t for $(FUZZ_SECONDS) s" >&2; \
+	  ASAN_OPTIONS=detect_leaks=0 ./$(BUILD_FUZZ)/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -max_len=65536 \
+	    -artifact_prefix=$(BUILD_FUZZ)/work/$$t- $(BUILD_FUZZ)/work/$$t tests/fuzz/corpus/$$t; \
+	  ASAN_OPTIONS=detect_leaks=0 ./$(BUILD_FUZZ)/fuzz_$$t -merge=1 tests/fuzz/corpus/$$t $(BUILD_FUZZ)/work/$$t; \
+	done
 
 clean:
 	rm -rf $(BUILD) $(BUILD_ASAN) build-fuzz
