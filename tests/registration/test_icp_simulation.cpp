@@ -139,6 +139,20 @@ TEST(Simulation, IdenticalResultsForOneAndTwoThreads) {
   EXPECT_NE(run_simulation(q, pattern, targets, p).accuracy_rms_mm, one.accuracy_rms_mm);
 }
 
+TEST(Simulation, NeighbourhoodCacheGivesTheSameRegistrations) {
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto pattern = cap_pattern(q, 20);
+  SimulationParameters p;
+  p.monte_carlo = 6;
+  const auto plain = run_simulation(q, pattern, {}, p);
+  p.criteria.neighbourhood_cache = true;
+  const auto cached = run_simulation(q, pattern, {}, p);
+  for (std::size_t i = 0; i < plain.trials.size(); ++i) {
+    EXPECT_LT((plain.trials[i].transformation.matrix() - cached.trials[i].transformation.matrix()).cwiseAbs().maxCoeff(),
+              1e-9);
+  }
+}
+
 TEST(Simulation, NoiseRaisesRmsToTheCombinedNoiseLevel) {
   const spatial::PointMeshQuery q(sphere_mesh());
   const auto pattern = cap_pattern(q, 40);

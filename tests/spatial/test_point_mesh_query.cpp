@@ -110,3 +110,21 @@ TEST(PointMeshQuery, RefusesBadInput) {
 }
 
 }  // namespace
+
+namespace {
+TEST(PointMeshQuery, NeighbourhoodCacheIsExact) {
+  const auto m = orthosim::test::make_bumpy_sphere(25.0, 64, 40);
+  const PointMeshQuery q(m);
+  auto rng = orthosim::make_stream_rng(8, 0);
+  for (double step : {0.01, 0.3, 3.0}) {
+    orthosim::spatial::NeighbourhoodCache cache;
+    Vector3d p = random_point(rng, 15.0);
+    for (int i = 0; i < 300; ++i) {
+      p += step * random_point(rng, 1.0);  // a random walk: sometimes inside the cache, sometimes not
+      const MeshPointResult a = q.closest_point(p, cache, 0.5);
+      const MeshPointResult b = linear_scan(m, p);
+      EXPECT_DOUBLE_EQ(a.squared_distance, b.squared_distance) << step << " " << i;
+    }
+  }
+}
+}  // namespace

@@ -36,23 +36,25 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
               const Eigen::Isometry3d& initial, const IcpCriteria& criteria, IcpWorkspace& ws) {
   const std::size_t n = points.size();
   ws.closest.resize(n);
-  ws.hints.assign(n, -1);
+  if (ws.neighbourhoods.size() < n) ws.neighbourhoods.resize(n);
   ws.g_history.clear();
   ws.f_history.clear();
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
   for (const auto& p : points) c += p;
   c /= static_cast<double>(n);
 
-  // Steps 1–2 for pose t: closest facet and point of each transformed point (warm-started
-  // from the previous iteration's facet: points move little between iterations); returns the
-  // RMS distance to the surface.
+  // Steps 1–2 for pose t: closest facet and point of each transformed point (through the
+  // point's remembered neighbourhood: points move little between iterations); returns the RMS
+  // distance to the surface.
   auto correspond = [&](const Eigen::Isometry3d& t) {
     double e2 = 0;
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3d q = t * points[i];
-      const spatial::MeshPointResult r = model.closest_point(q, ws.hints[i]);
+      spatial::NeighbourhoodCache& cache = ws.neighbourhoods[i];
+      const spatial::MeshPointResult r =
+          criteria.neighbourhood_cache ? model.closest_point(q, cache, 0.25) : model.closest_point(q, cache.last_triangle);
+      cache.last_triangle = r.triangle;
       ws.closest[i] = r.point;
-      ws.hints[i] = r.triangle;
       e2 += r.squared_distance;
     }
     return std::sqrt(e2 / static_cast<double>(n));

@@ -22,6 +22,11 @@ struct IcpCriteria {
   /// it reaches the same minimum in a fraction of the iterations. false = Fig. 4-1 exactly.
   bool accelerate = true;
   int anderson_depth = 5;  ///< previous steps mixed by the acceleration
+  /// Answer settled points from their remembered neighbourhood (spatial::NeighbourhoodCache,
+  /// margin 0.25 mm); exact either way, a speed switch only. Off by default: on the test femur
+  /// it measured no faster than the warm-started hierarchy search (1.59 vs 1.62 s CPU for 50
+  /// Monte-Carlo iterations × 9 starts).
+  bool neighbourhood_cache = false;
 };
 
 struct IcpResult {
@@ -36,7 +41,9 @@ struct IcpResult {
 /// Reusable per-thread buffers so that repeated registrations do not allocate.
 struct IcpWorkspace {
   std::vector<Eigen::Vector3d> closest;
-  std::vector<std::int32_t> hints;
+  /// One neighbourhood per registration point; kept between calls, since the starts and the
+  /// Monte-Carlo iterations revisit the same places (exactness does not depend on it).
+  std::vector<spatial::NeighbourhoodCache> neighbourhoods;
   std::vector<Eigen::Matrix<double, 6, 1>> g_history, f_history;
 };
 

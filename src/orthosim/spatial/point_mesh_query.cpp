@@ -1,6 +1,7 @@
 #include "orthosim/spatial/point_mesh_query.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 #include <string>
 
@@ -147,6 +148,65 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, std::int
   const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
   MeshPointResult best{r.point, r.squared_distance, hint, r.feature};
   return search(p, best, slot);
+}
+
+MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache,
+                                             double margin) const {
+  const double moved = cache.has_centre ? (p - cache.centre).norm() : std::numeric_limits<double>::infinity();
+  if (cache.radius >= 0 && moved < cache.radius) {
+    MeshPointResult best;
+    std::int32_t best_slot = -1;
+    for (const std::int32_t slot : cache.slots) {
+      const Corners& c = corners_[static_cast<std::size_t>(slot)];
+      const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
+      if (r.squared_distance < best.squared_distance) {
+        best.point = r.point;
+        best.squared_distance = r.squared_distance;
+        best.feature = r.feature;
+        best_slot = slot;
+      }
+    }
+    const double d = std::sqrt(best.squared_distance);
+    // Exact when d + moved ≤ radius; used only while the list is not much larger than needed.
+    if (best_slot >= 0 && d + moved <= cache.radius && cache.radius <= d + 2.0 * margin) {
+      best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];
+      cache.last_triangle = best.triangle;
+      return best;
+    }
+  }
+  const MeshPointResult r = closest_point(p, cache.last_triangle);
+  cache.last_triangle = r.triangle;
+  cache.centre = p;
+  cache.has_centre = true;
+  // A neighbourhood pays off once the point has settled (moves less than the margin per
+  // query); while it still travels, the warm-started hierarchy search alone is cheaper.
+  if (moved < margin) {
+    cache.radius = std::sqrt(r.squared_distance) + margin;
+    collect(p, cache.radius * cache.radius, cache.slots);
+  } else {
+    cache.radius = -1;
+  }
+  return r;
+}
+
+void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vector<std::int32_t>& slots) const {
+  slots.clear();
+  std::int32_t stack[128];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const Node& node = nodes_[static_cast<std::size_t>(stack[--top])];
+    if (box_distance2(node.lo, node.hi, p) > radius2) continue;
+    if (node.count > 0) {
+      for (std::int32_t s = node.first; s < node.first + node.count; ++s) {
+        const Corners& c = corners_[static_cast<std::size_t>(s)];
+        if (geometry::closest_point_on_triangle(p, c.a, c.b, c.c).squared_distance <= radius2) slots.push_back(s);
+      }
+      continue;
+    }
+    stack[top++] = node.first;
+    stack[top++] = node.first + 1;
+  }
 }
 
 MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult best,

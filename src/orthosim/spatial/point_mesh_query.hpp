@@ -27,6 +27,20 @@ struct MeshPointResult {
   geometry::TriangleFeature feature = geometry::TriangleFeature::F;
 };
 
+/// A neighbourhood remembered between nearby queries (ICP's points move little between
+/// iterations): every triangle within `radius` of `centre`. For a new query q at distance s
+/// from the centre, the closest candidate at distance d is the exact answer whenever
+/// d + s ≤ radius — any closer triangle would lie within d + s of the centre, hence be listed.
+/// Otherwise the hierarchy is searched (warm-started from the last triangle) and, once the
+/// point has settled, the neighbourhood rebuilt around q.
+struct NeighbourhoodCache {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double radius = -1;  ///< < 0: no list
+  bool has_centre = false;  ///< `centre` holds the previous query point
+  std::vector<std::int32_t> slots;
+  std::int32_t last_triangle = -1;
+};
+
 struct PointMeshQueryOptions {
   int leaf_size = 4;  ///< triangles per leaf at most
 };
@@ -48,6 +62,10 @@ class PointMeshQuery {
   /// on the hint (up to ties between equally close triangles).
   MeshPointResult closest_point(const Eigen::Vector3d& p, std::int32_t hint) const;
 
+  /// The same answer as closest_point(p), through `cache` (see NeighbourhoodCache). `margin`
+  /// is how far beyond the current distance a rebuilt neighbourhood reaches (mm).
+  MeshPointResult closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache, double margin = 1.0) const;
+
   std::size_t triangle_count() const { return corners_.size(); }
   std::size_t node_count() const { return nodes_.size(); }
   /// Whether mesh triangle `t` is part of this query (inside the region of interest).
@@ -67,6 +85,7 @@ class PointMeshQuery {
   void build(std::vector<std::int32_t>& order, const std::vector<Eigen::Vector3d>& centroids,
              int leaf_size);
   MeshPointResult search(const Eigen::Vector3d& p, MeshPointResult best, std::int32_t skip_slot) const;
+  void collect(const Eigen::Vector3d& p, double radius2, std::vector<std::int32_t>& slots) const;
 
   std::vector<Node> nodes_;
   std::vector<Corners> corners_;            ///< in leaf (slot) order

@@ -1,0 +1,269 @@
+// Registration benchmarks (issue 8): closest-point queries, one ICP, one study of 100 Monte-Carlo
+// iterations × 9 starts with 40 points on the femur — ours (exact closest points on triangles,
+// TBB over iterations) against Open3D 0.16 point-to-point ICP on the same digitised points and
+// the same starts (KD-tree on the femur's vertices built once, one thread: make bench sets
+// OMP_NUM_THREADS=1) — and the whole examples/chapter4.json grid.
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include <open3d/geometry/KDTreeFlann.h>
+#include <open3d/geometry/PointCloud.h>
+#include <open3d/pipelines/registration/TransformationEstimation.h>
+
+#include "orthosim/core/random.hpp"
+#include "orthosim/core/transform.hpp"
+#include "orthosim/core/units.hpp"
+#include "orthosim/registration/femur_regions.hpp"
+#include "orthosim/registration/simulation.hpp"
+#include "orthosim/registration/study.hpp"
+#if __has_include("orthosim/phantom/hip_phantom.hpp")
+#include "orthosim/phantom/hip_phantom.hpp"
+#define ORTHOSIM_HAVE_PHANTOM 1
+#else
+#include "../tests/registration/femur_fixture.hpp"
+#endif
+
+namespace {
+
+using namespace orthosim;
+using namespace orthosim::registration;
+using Eigen::Vector3d;
+
+struct Setup {
+  mesh::TriangleMesh mesh;
+  ProximalFemur femur;
+  std::string source;
+  std::unique_ptr<spatial::PointMeshQuery> surface;
+  std::vector<Vector3d> pattern, targets;
+  std::shared_ptr<open3d::geometry::PointCloud> target_cloud;
+  std::unique_ptr<open3d::geometry::KDTreeFlann> kdtree;
+  double kdtree_build_s = 0, bvh_build_s = 0;
+};
+
+constexpr double kRoiLo = -100, kRoiHi = 40;
+
+Setup& setup() {
+  static Setup s = [] {
+    Setup s;
+#ifdef ORTHOSIM_HAVE_PHANTOM
+    phantom::HipPhantomParameters p;  // 65k-facet femur by default
+    const phantom::HipPhantom ph = phantom::make_hip_phantom(p);
+    s.mesh = ph.femur;
+    s.femur.head_centre = ph.truth.head_centre_mm;
+    s.femur.head_radius = ph.truth.head_radius_mm;
+    s.femur.neck_axis = ph.truth.neck_axis.normalized();
+    s.source = "phantom femur";
+#else
+    auto f = test::make_femur_fixture();
+    s.mesh = f.mesh;
+    s.femur = f.femur;
+    s.source = "test femur (phantom not in this build)";
+#endif
+    const auto roi = roi_triangles(s.mesh, kRoiLo, kRoiHi);
+    auto t0 = std::chrono::steady_clock::now();
+    s.surface = std::make_unique<spatial::PointMeshQuery>(s.mesh, roi);
+    s.bvh_build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const std::vector<Region> all = {Region::direct, Region::intermediate, Region::lateral};
+    s.pattern = generate_pattern(s.mesh, s.femur, all, 40, 1).positions();
+    s.targets = default_targets(*s.surface, s.femur);
+    // Open3D's target: the vertices of the ROI triangles.
+    std::vector<char> used(s.mesh.vertex_count(), 0);
+    for (auto t : roi)
+      for (int k = 0; k < 3; ++k) used[(std::size_t)s.mesh.triangles[(std::size_t)t][(std::size_t)k]] = 1;
+    s.target_cloud = std::make_shared<open3d::geometry::PointCloud>();
+    for (std::size_t v = 0; v < used.size(); ++v)
+      if (used[v]) s.target_cloud->points_.push_back(s.mesh.vertices[v]);
+    t0 = std::chrono::steady_clock::now();
+    s.kdtree = std::make_unique<open3d::geometry::KDTreeFlann>(*s.target_cloud);
+    s.kdtree_build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return s;
+  }();
+  return s;
+}
+
+SimulationParameters study_parameters() {
+  SimulationParameters p;  // §4.2: 3 / 0.5 / 0.3 / 0.25 mm, δ 5 mm, θ 5°, 100 iterations
+  p.seed = 2026;
+  return p;
+}
+
+// Open3D 0.16 RegistrationICP's loop (Registration.cpp), with the KD-tree built once instead of
+// inside every call: correspondences by SearchHybrid(max distance, 1), fitness and inlier RMSE,
+// TransformationEstimationPointToPoint, stop on relative fitness and RMSE change.
+struct Open3dResult {
+  Eigen::Isometry3d transformation = Eigen::Isometry3d::Identity();
+  double rmse = 0;
+  int iterations = 0;
+};
+
+Open3dResult open3d_icp(const Setup& s, const std::vector<Vector3d>& points, const Eigen::Isometry3d& init,
+                        double max_distance, int max_iterations, double relative_rmse) {
+  open3d::geometry::PointCloud pcd;
+  pcd.points_ = points;
+  pcd.Transform(init.matrix());
+  Eigen::Matrix4d transformation = init.matrix();
+  open3d::pipelines::registration::TransformationEstimationPointToPoint estimation;
+  std::vector<int> idx(1);
+  std::vector<double> d2(1);
+  auto evaluate = [&](open3d::pipelines::registration::CorrespondenceSet& corres, double& fitness, double& rmse) {
+    corres.clear();
+    double err = 0;
+    for (std::size_t i = 0; i < pcd.points_.size(); ++i) {
+      if (s.kdtree->SearchHybrid(pcd.points_[i], max_distance, 1, idx, d2) > 0) {
+        corres.emplace_back(static_cast<int>(i), idx[0]);
+        err += d2[0];
+      }
+    }
+    fitness = static_cast<double>(corres.size()) / static_cast<double>(pcd.points_.size());
+    rmse = corres.empty() ? 0.0 : std::sqrt(err / static_cast<double>(corres.size()));
+  };
+  open3d::pipelines::registration::CorrespondenceSet corres;
+  double fitness = 0, rmse = 0;
+  evaluate(corres, fitness, rmse);
+  Open3dResult r;
+  for (int it = 0; it < max_iterations; ++it) {
+    const Eigen::Matrix4d update = estimation.ComputeTransformation(pcd, *s.target_cloud, corres);
+    transformation = update * transformation;
+    pcd.Transform(update);
+    const double f0 = fitness, r0 = rmse;
+    evaluate(corres, fitness, rmse);
+    r.iterations = it + 1;
+    if (std::abs(f0 - fitness) < 1e-6 && std::abs(r0 - rmse) < relative_rmse) break;
+  }
+  r.transformation.matrix() = transformation;
+  r.rmse = rmse;
+  return r;
+}
+
+// The same study with Open3D: iteration i digitises from make_stream_rng(seed, i) exactly as
+// simulate_trial does (then the zero initial error), runs the nine starts, keeps the lowest RMSE.
+SimulationSummary open3d_study(const Setup& s, const SimulationParameters& p) {
+  std::vector<RegistrationTrial> trials(static_cast<std::size_t>(p.monte_carlo));
+  for (std::size_t i = 0; i < trials.size(); ++i) {
+    auto rng = make_stream_rng(p.seed, i);
+    const auto points = digitise(*s.surface, s.pattern, p.noise, rng);
+    Vector3d c = Vector3d::Zero();
+    for (const auto& x : points) c += x;
+    c /= static_cast<double>(points.size());
+    RegistrationTrial& t = trials[i];
+    t.rms = std::numeric_limits<double>::infinity();
+    const auto starts = perturbation_starts(p.perturbation, c);
+    for (std::size_t k = 0; k < starts.size(); ++k) {
+      const Open3dResult r = open3d_icp(s, points, starts[k], 20.0, p.criteria.max_iterations, p.criteria.rms_change_mm);
+      t.icp_iterations += r.iterations;
+      if (r.rmse < t.rms) {
+        t.rms = r.rmse;
+        t.transformation = r.transformation;
+        t.best_start = static_cast<int>(k);
+      }
+    }
+    t.translation_error_mm = t.transformation.translation();
+    const Vector3d e = matrix_to_euler_xyz(t.transformation.linear());
+    t.rotation_error_deg = Vector3d(rad_to_deg(e.x()), rad_to_deg(e.y()), rad_to_deg(e.z()));
+    for (const auto& x : s.targets) t.tre_mm.push_back((t.transformation * x - x).norm());
+  }
+  return summarise(std::move(trials));
+}
+
+void report(benchmark::State& state, const SimulationSummary& s, const std::string& prefix = "") {
+  state.counters[prefix + "rms_mm"] = s.accuracy_rms_mm;
+  state.counters[prefix + "t2sd_mm"] = s.translation_mm.all_2sd;
+  state.counters[prefix + "r2sd_deg"] = s.rotation_deg.all_2sd;
+  state.counters[prefix + "tre_mean_mm"] = s.tre_mm.mean;
+  state.counters[prefix + "icp_iters"] = s.mean_icp_iterations / 9.0;
+}
+
+void BM_ClosestPointNearSurface(benchmark::State& state) {
+  Setup& s = setup();
+  auto rng = make_stream_rng(3, 0);
+  std::vector<Vector3d> pts;
+  for (const auto& p : s.pattern) {
+    for (int k = 0; k < 25; ++k) {
+      pts.push_back(s.surface->closest_point(p + 3.0 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng))).point +
+                    0.65 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng)));
+    }
+  }
+  std::vector<std::int32_t> hints(pts.size(), -1);
+  for (std::size_t i = 0; i < pts.size(); ++i) hints[i] = s.surface->closest_point(pts[i]).triangle;
+  const bool warm = state.range(0) != 0;
+  for (auto _ : state) {
+    double sum = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      sum += (warm ? s.surface->closest_point(pts[i], hints[i]) : s.surface->closest_point(pts[i])).squared_distance;
+    }
+    benchmark::DoNotOptimize(sum);
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * pts.size()));
+  state.counters["triangles"] = static_cast<double>(s.surface->triangle_count());
+  state.counters["bvh_build_ms"] = s.bvh_build_s * 1e3;
+}
+BENCHMARK(BM_ClosestPointNearSurface)->Arg(0)->Arg(1)->ArgNames({"hint"});
+
+void BM_StudyOurs(benchmark::State& state) {
+  Setup& s = setup();
+  const SimulationParameters p = study_parameters();
+  SimulationSummary summary;
+  for (auto _ : state) summary = run_simulation(*s.surface, s.pattern, s.targets, p);
+  report(state, summary);
+  state.SetLabel(s.source);
+}
+BENCHMARK(BM_StudyOurs)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+
+void BM_StudyOpen3D(benchmark::State& state) {
+  Setup& s = setup();
+  const SimulationParameters p = study_parameters();
+  SimulationSummary summary;
+  for (auto _ : state) summary = open3d_study(s, p);
+  report(state, summary);
+  state.counters["kdtree_build_ms"] = s.kdtree_build_s * 1e3;
+  state.counters["target_points"] = static_cast<double>(s.target_cloud->points_.size());
+}
+BENCHMARK(BM_StudyOpen3D)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
+// Both in one run: the ratio and both methods' errors side by side.
+void BM_StudyRatioVsOpen3D(benchmark::State& state) {
+  Setup& s = setup();
+  const SimulationParameters p = study_parameters();
+  double ours_s = 0, o3d_s = 0;
+  SimulationSummary ours, o3d;
+  for (auto _ : state) {
+    auto t0 = std::chrono::steady_clock::now();
+    ours = run_simulation(*s.surface, s.pattern, s.targets, p);
+    auto t1 = std::chrono::steady_clock::now();
+    o3d = open3d_study(s, p);
+    auto t2 = std::chrono::steady_clock::now();
+    ours_s = std::chrono::duration<double>(t1 - t0).count();
+    o3d_s = std::chrono::duration<double>(t2 - t1).count();
+  }
+  state.counters["ours_s"] = ours_s;
+  state.counters["open3d_s"] = o3d_s;
+  state.counters["speedup"] = o3d_s / ours_s;
+  report(state, ours, "ours_");
+  report(state, o3d, "o3d_");
+}
+BENCHMARK(BM_StudyRatioVsOpen3D)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
+void BM_Chapter4Study(benchmark::State& state) {
+  Setup& s = setup();
+  const std::filesystem::path config = std::filesystem::path(__FILE__).parent_path() / ".." / "examples" / "chapter4.json";
+  std::ifstream in(config);
+  const auto study = parse_study_config(nlohmann::json::parse(in), config.parent_path(), config.string());
+  double rms_sum = 0;
+  for (auto _ : state) {
+    for (const auto& e : study.experiments) {
+      const auto pattern = generate_pattern(s.mesh, s.femur, e.regions, e.points, e.pattern_seed).positions();
+      rms_sum += run_simulation(*s.surface, pattern, s.targets, e.parameters).accuracy_rms_mm;
+    }
+  }
+  state.counters["experiments"] = static_cast<double>(study.experiments.size());
+  benchmark::DoNotOptimize(rms_sum);
+}
+BENCHMARK(BM_Chapter4Study)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
+}  // namespace
+
+BENCHMARK_MAIN();
