@@ -14,6 +14,12 @@
 // than the threshold plus the pose's "slack" |pelvis_from_femur·c_femur − c_pelvis| (zero for a
 // pure rotation about the joint centre; the prune stays exact for any pose, it just weakens as
 // the slack grows). See docs/collision.md.
+//
+// Typical use: make each Body once (rotation_centre = HC in the pelvis, FHC in the femur); the
+// ROM step search asks collide() with stop_at_first (≈ 10 µs near contact on 150k facets); the
+// sub-degree refinement asks distance() with upper_bound_mm (a pose farther than the bound
+// costs a few µs). want_distance without a bound is the expensive question on concentric joint
+// surfaces (every head triangle is a near-tie), ≈ 50 ms there.
 #include <array>
 #include <cstdint>
 #include <limits>
