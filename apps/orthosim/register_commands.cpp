@@ -66,7 +66,7 @@ Model load_model(const std::string& spec, const std::optional<fs::path>& landmar
     f.head_centre = ph.truth.head_centre_mm;
     f.head_radius = ph.truth.head_radius_mm;
     f.neck_axis = ph.truth.neck_axis.normalized();
-    f.lateral = p.side == phantom::HipSide::kLeft ? Eigen::Vector3d::UnitX() : -Eigen::Vector3d::UnitX();
+    f.lateral = (p.side == phantom::HipSide::kLeft ? 1.0 : -1.0) * Eigen::Vector3d::UnitX();
     m.femur = f;
     m.inputs.push_back({{"model", spec}, {"phantom", phantom::describe_parameters(p)}});
     return m;
