@@ -16,6 +16,7 @@ namespace orthosim::cli {
 namespace {
 
 struct RomArgs {
+  std::string pelvis_regions, femur_regions;
   std::string pelvis, femur, landmarks, side, units = "mm", out, map, compare, label, compare_label,
       mode = "exact";
   std::vector<std::string> motions;
@@ -79,6 +80,14 @@ void run_rom(const RomArgs& a) {
   const auto hip = rom::prepare_hip(loaded.pelvis, loaded.femur, loaded.landmarks, fo, options,
                                     a.pelvis, a.femur);
   for (const auto& w : hip->model.frames.warnings) std::cerr << "orthosim: warning: " << w << "\n";
+  if (!a.pelvis_regions.empty()) {
+    hip->model.pelvis_labels =
+        rom::parse_region_labels_csv(read_file(a.pelvis_regions), loaded.pelvis.triangle_count(), a.pelvis_regions);
+  }
+  if (!a.femur_regions.empty()) {
+    hip->model.femur_labels =
+        rom::parse_region_labels_csv(read_file(a.femur_regions), loaded.femur.triangle_count(), a.femur_regions);
+  }
 
   std::vector<rom::MotionResult> results;
   for (const auto& m : motions) results.push_back(rom::simulate_motion(hip->model, m, options));
@@ -109,7 +118,9 @@ void run_rom(const RomArgs& a) {
                        {"map", a.map},
                        {"head_radius_mm", hip->model.head_radius_mm},
                        {"acetabulum_radius_mm", hip->model.acetabulum_radius_mm},
-                       {"structures_from", "geometric rules (docs/rom.md)"}};
+                       {"structures_from", a.pelvis_regions.empty() && a.femur_regions.empty()
+                                               ? "geometric rules (docs/rom.md)"
+                                               : "region labels, geometric rules where unlabelled"}};
   doc["motions"] = nlohmann::json::array();
   for (const auto& r : results) doc["motions"].push_back(rom::motion_json(r, !a.no_refine));
   doc["frames"] = rom::frames_json(hip->model.frames);
@@ -178,6 +189,10 @@ void register_rom(CLI::App& root) {
                 "comma-separated: flexion,extension,adduction,abduction,er90,ir90,fadir | six | all");
   c->add_option("--path", args->paths, "keyframe path JSON (repeatable)");
   c->add_option("--map", args->map, "ROM map A:lo:hi:step,B:lo:hi:step (e.g. flexion:0:120:2,rotation:-60:60:2)");
+  c->add_option("--pelvis-regions", args->pelvis_regions,
+                "triangle,region CSV naming the pelvis's structures (the phantom's pelvis_regions.csv)");
+  c->add_option("--femur-regions", args->femur_regions,
+                "triangle,region CSV naming the femur's structures (the phantom's femur_regions.csv)");
   c->add_option("--compare", args->compare, "a previous rom.json to put side by side (e.g. the healthy femur)");
   c->add_option("--label", args->label, "name of this run's columns (e.g. cam)");
   c->add_option("--compare-label", args->compare_label, "name of the compared run's columns (e.g. healthy)");

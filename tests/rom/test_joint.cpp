@@ -287,3 +287,26 @@ TEST(RomJoint, TableComparesTwoRuns) {
 
 }  // namespace
 }  // namespace orthosim::rom
+
+namespace orthosim::rom {
+namespace {
+
+TEST(RomJoint, RegionLabelsCsv) {
+  const RegionLabels l = parse_region_labels_csv("triangle,region\n0,rim\n2,aiis\n1,rim\n", 4, "r.csv");
+  EXPECT_EQ(l.name_of(0), "acetabular rim");
+  EXPECT_EQ(l.name_of(1), "acetabular rim");
+  EXPECT_EQ(l.name_of(2), "AIIS");
+  EXPECT_EQ(l.name_of(3), "");
+  EXPECT_EQ(l.name_of(-1), "");
+  EXPECT_EQ(structure_name("head_neck_junction"), "head-neck junction");
+  try {
+    parse_region_labels_csv("triangle,region\n9,rim\n", 4, "r.csv");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("r.csv: line 2: triangle 9 is beyond"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(parse_region_labels_csv("x,rim\n", 4, "r.csv"), InputError);
+}
+
+}  // namespace
+}  // namespace orthosim::rom

@@ -250,6 +250,26 @@ TEST(RomCli, BadMeshesAndPaths) {
   expect_bad("rom " + hip_args(d) + " --map flexion:0:10", "--map", "lo:hi:step", d);
 }
 
+TEST(RomCli, RegionLabelFilesNameTheStructures) {
+  TempDir d;
+  const auto hip = test::make_synthetic_hip();
+  test::write_hip(hip, d.path());
+  auto write_regions = [&](const std::string& name, std::size_t n, const std::string& region) {
+    std::string text = "triangle,region\n";
+    for (std::size_t t = 0; t < n; ++t) text += std::to_string(t) + "," + region + "\n";
+    std::ofstream(d / name) << text;
+  };
+  write_regions("pr.csv", hip.pelvis.triangle_count(), "rim");
+  write_regions("fr.csv", hip.femur.triangle_count(), "head_neck_junction");
+  const auto r = run_cli("rom " + hip_args(d) + " --motions abduction --pelvis-regions " + (d / "pr.csv").string() +
+                         " --femur-regions " + (d / "fr.csv").string() + " --quiet --out " + (d / "out").string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto doc = read_json(d / "out" / "rom.json");
+  EXPECT_EQ(motion(doc, "abduction")["impingement"]["structures"][0], "head-neck junction vs acetabular rim");
+  write_regions("bad.csv", hip.pelvis.triangle_count() + 1, "rim");
+  expect_bad("rom " + hip_args(d) + " --pelvis-regions " + (d / "bad.csv").string(), "bad.csv", "beyond", d);
+}
+
 TEST(RomCli, KeyframePathRuns) {
   TempDir d;
   const auto hip = test::make_synthetic_hip();

@@ -14,7 +14,60 @@ std::string RegionLabels::name_of(std::int32_t triangle) const {
   if (triangle < 0 || static_cast<std::size_t>(triangle) >= per_triangle.size()) return "";
   const std::int32_t id = per_triangle[static_cast<std::size_t>(triangle)];
   if (id < 0 || static_cast<std::size_t>(id) >= names.size()) return "";
-  return names[static_cast<std::size_t>(id)];
+  return structure_name(names[static_cast<std::size_t>(id)]);
+}
+
+RegionLabels parse_region_labels_csv(const std::string& text, std::size_t triangle_count,
+                                     const std::string& source) {
+  RegionLabels labels;
+  labels.per_triangle.assign(triangle_count, -1);
+  std::map<std::string, std::int32_t> ids;
+  std::size_t line_no = 0, start = 0;
+  while (start < text.size()) {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    std::string line = text.substr(start, end - start);
+    start = end + 1;
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    const auto comma = line.find(',');
+    if (comma == std::string::npos) throw InputError(source, fmt::format("line {}: expected triangle,region", line_no));
+    const std::string index = line.substr(0, comma), name = line.substr(comma + 1);
+    if (line_no == 1 && index == "triangle") continue;  // header
+    std::size_t used = 0;
+    long long t = -1;
+    try {
+      t = std::stoll(index, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != index.size() || t < 0) {
+      throw InputError(source, fmt::format("line {}: '{}' is not a triangle index", line_no, index));
+    }
+    if (static_cast<std::size_t>(t) >= triangle_count) {
+      throw InputError(source, fmt::format("line {}: triangle {} is beyond the mesh's {} triangles", line_no, t,
+                                           triangle_count));
+    }
+    auto [it, inserted] = ids.emplace(name, static_cast<std::int32_t>(labels.names.size()));
+    if (inserted) labels.names.push_back(name);
+    labels.per_triangle[static_cast<std::size_t>(t)] = it->second;
+  }
+  return labels;
+}
+
+std::string structure_name(const std::string& r) {
+  if (r == "head_neck_junction") return "head-neck junction";
+  if (r == "rim") return "acetabular rim";
+  if (r == "aiis") return "AIIS";
+  if (r == "neck") return "femoral neck";
+  if (r == "head") return "femoral head";
+  if (r == "shaft") return "femoral shaft";
+  if (r == "greater_trochanter") return "greater trochanter";
+  if (r == "lesser_trochanter") return "lesser trochanter";
+  std::string out = r;
+  for (auto& c : out) if (c == '_') c = ' ';
+  return out;
 }
 
 namespace {

@@ -33,6 +33,16 @@ struct RegionLabels {
   std::string name_of(std::int32_t triangle) const;  ///< "" when unknown
 };
 
+/// Reads "triangle,region" CSV (header line, one row per triangle; the hip phantom's
+/// pelvis_regions.csv / femur_regions.csv). InputError(source) for a malformed row or a triangle
+/// index ≥ `triangle_count`.
+RegionLabels parse_region_labels_csv(const std::string& text, std::size_t triangle_count,
+                                     const std::string& source);
+
+/// The phantom's region names as clinical structure names ("head_neck_junction" →
+/// "head-neck junction", "rim" → "acetabular rim", "aiis" → "AIIS", ...); others unchanged.
+std::string structure_name(const std::string& region);
+
 struct JointModel {
   const PoseEvaluator* evaluator = nullptr;
   anatomy::HipFrames frames;
