@@ -1,0 +1,193 @@
+// `orthosim resect`: the bone to remove so that a motion reaches the angle to restore (§5.2 end,
+// Figs. 5-14 to 5-17), verified by re-running the ROM on the resected femur (closed loop).
+#include <chrono>
+#include <cmath>
+#include <iostream>
+
+#include <fmt/format.h>
+
+#include "command.hpp"
+#include "orthosim/anatomy/frames.hpp"
+#include "orthosim/anatomy/landmarks.hpp"
+#include "orthosim/core/atomic_file.hpp"
+#include "orthosim/core/error.hpp"
+#include "orthosim/core/provenance.hpp"
+#include "orthosim/mesh/checks.hpp"
+#include "orthosim/mesh/io.hpp"
+#include "orthosim/resection/resection.hpp"
+
+namespace orthosim::cli {
+namespace {
+
+struct ResectArgs {
+  std::string pelvis, femur, landmarks, side, out, method = "volume", mode = "exact";
+  std::vector<std::string> targets;
+  double margin = 0.5, voxel = 0.25, step = 0.25, threshold = 0.1;
+  bool quiet = false;
+};
+
+nlohmann::json box_json(const Eigen::AlignedBox3d& b) {
+  return {{"min", {b.min().x(), b.min().y(), b.min().z()}}, {"max", {b.max().x(), b.max().y(), b.max().z()}}};
+}
+nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+nlohmann::json opt_json(const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); }
+
+void run_resect(const ResectArgs& a) {
+  std::vector<resection::Target> targets;
+  for (const auto& t : a.targets) targets.push_back(resection::parse_target(t));
+  resection::ResectionOptions o;
+  o.method = resection::parse_method(a.method);
+  o.margin_mm = a.margin;
+  o.voxel_mm = a.voxel;
+  o.sweep_step_deg = a.step;
+  if (!(a.threshold >= 0) || !std::isfinite(a.threshold)) throw InputError("--threshold", "must be ≥ 0 mm");
+  o.rom.search.threshold_mm = a.threshold;
+  if (a.mode == "exact") o.rom.mode = collision::NarrowPhase::exact;
+  else if (a.mode == "seed") o.rom.mode = collision::NarrowPhase::seed;
+  else throw InputError("--mode", "unknown mode '" + a.mode + "' (expected exact or seed)");
+
+  const mesh::TriangleMesh pelvis = mesh::read_mesh(a.pelvis);
+  const mesh::TriangleMesh femur = mesh::read_mesh(a.femur);
+  const anatomy::Landmarks landmarks = anatomy::read_landmarks(a.landmarks);
+  anatomy::HipFrameOptions fo;
+  if (!a.side.empty()) fo.side = anatomy::parse_side(a.side);
+  resection::HipModel hip;
+  hip.pelvis = &pelvis;
+  hip.femur = &femur;
+  hip.frames = anatomy::build_hip_frames(landmarks, fo, &pelvis, &femur);
+  hip.source = a.pelvis + " + " + a.femur;
+  for (const auto& w : hip.frames.warnings) std::cerr << "orthosim: warning: " << w << "\n";
+
+  const auto t0 = std::chrono::steady_clock::now();
+  const resection::ResectionPlan plan = resection::plan_resection(hip, targets, o);
+  const double total_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+
+  nlohmann::json doc = make_output_document("orthosim.resection/1");
+  doc["inputs"] = {{"pelvis", describe_input(a.pelvis)},
+                   {"femur", describe_input(a.femur)},
+                   {"landmarks", describe_input(a.landmarks)}};
+  doc["seed"] = nullptr;  // deterministic: no randomness
+  doc["parameters"] = {{"method", a.method},       {"margin_mm", a.margin},
+                       {"voxel_mm", a.voxel},      {"sweep_step_deg", a.step},
+                       {"seed_step_deg", o.seed_step_deg},
+                       {"threshold_mm", a.threshold}, {"mode", a.mode},
+                       {"targets", a.targets},     {"side", anatomy::to_string(hip.frames.side)},
+                       {"carve_max_edge_mm", o.carve.max_edge_mm}};
+  doc["method"] = a.method;
+  doc["total_volume_mm3"] = plan.total_volume_mm3;
+  doc["messages"] = plan.messages;
+  doc["targets"] = nlohmann::json::array();
+  for (const auto& s : plan.sweeps)
+    doc["targets"].push_back({{"motion", s.target.motion}, {"target_deg", s.target.angle_deg},
+                              {"pathologic_deg", s.pathologic_deg},
+                              {"pathologic_deg_seed_steps", s.pathologic_step_deg},
+                              {"needs_resection", s.needs_resection}, {"poses", s.poses}});
+  doc["regions"] = nlohmann::json::array();
+  for (std::size_t i = 0; i < plan.regions.size(); ++i) {
+    const auto& r = plan.regions[i];
+    doc["regions"].push_back({{"file", fmt::format("region_{}.stl", i + 1)},
+                              {"volume_mm3", r.volume_mm3},
+                              {"max_depth_mm", r.max_depth_mm},
+                              {"clock", r.clock},
+                              {"clock_hours", r.clock_hours},
+                              {"centroid_mm", vec_json(r.centroid_mm)},
+                              {"bbox_mm", box_json(r.bbox)},
+                              {"voxels", r.voxels},
+                              {"watertight", mesh::check_mesh(r.mesh).watertight()}});
+  }
+  doc["closed_loop"] = nlohmann::json::array();
+  for (const auto& row : plan.closed_loop)
+    doc["closed_loop"].push_back({{"motion", row.motion},
+                                  {"target_deg", opt_json(row.target_deg)},
+                                  {"before_deg", row.before_deg},
+                                  {"after_deg", row.after_deg},
+                                  {"before_impinged", row.before_impinged},
+                                  {"after_impinged", row.after_impinged},
+                                  {"reached", row.target_deg ? nlohmann::json(row.reached()) : nlohmann::json(nullptr)}});
+  doc["neck_area_mm2"] = {{"before", plan.neck_area_before_mm2}, {"after", plan.neck_area_after_mm2}};
+  doc["neck_axis"] = {{"head_centre_mm", vec_json(plan.neck.head_centre)}, {"axis", vec_json(plan.neck.axis)},
+                      {"head_radius_mm", plan.neck.head_radius_mm}};
+  doc["alpha_deg"] = {{"before", opt_json(plan.alpha_before_deg)}, {"after", opt_json(plan.alpha_after_deg)}};
+  doc["femur_volume_mm3"] = {{"before", plan.femur_volume_before_mm3}, {"after", plan.femur_volume_after_mm3}};
+  doc["carve"] = {{"refined_splits", plan.carve.refined_splits}, {"moved_vertices", plan.carve.moved_vertices},
+                  {"flipped_triangles", plan.carve.flipped_triangles}, {"max_residual_mm", plan.carve.max_residual_mm}};
+  if (plan.seed) {
+    const auto& s = *plan.seed;
+    doc["seed_method"] = {{"collision_points", s.collision_points}, {"projected_points", s.projected_points},
+                          {"cloud_points", s.cloud_points}, {"ball_radii_mm", s.ball_radii_mm},
+                          {"bpa_triangles", s.bpa_triangles}, {"bpa_boundary_edges", s.bpa_boundary_edges},
+                          {"bpa_closed", s.bpa_triangles > 0 && s.bpa_boundary_edges == 0},
+                          {"closure", "generalised winding number level set"},
+                          {"closure_voxel_mm", s.closure_voxel_mm}, {"bpa_file", "resection_bpa.stl"}};
+  }
+  doc["timing_ms"] = {{"total", total_ms}, {"rom_before", plan.time_rom_before_ms},
+                      {"resection", plan.time_resection_ms}, {"carve", plan.time_carve_ms},
+                      {"rom_after", plan.time_rom_after_ms}};
+  doc["sweep_queries"] = {{"femur", plan.sweep_queries_femur}, {"pelvis", plan.sweep_queries_pelvis}};
+
+  const std::filesystem::path out(a.out);
+  ensure_output_directory(a.out);
+  // An empty resection is still a valid answer: write an empty STL (0 facets) so that the output
+  // set is always the same.
+  auto write_stl = [](const std::filesystem::path& p, const mesh::TriangleMesh& m) {
+    if (m.triangles.empty()) {
+      write_file_atomically(p, [](std::ostream& os) {
+        std::string header(80, ' ');
+        header.replace(0, 24, "orthosim empty resection");
+        os.write(header.data(), 80);
+        const char zero[4] = {0, 0, 0, 0};
+        os.write(zero, 4);
+      });
+    } else {
+      mesh::write_mesh(p, m);
+    }
+  };
+  write_stl(out / "resection.stl", plan.resection);
+  for (std::size_t i = 0; i < plan.regions.size(); ++i)
+    write_stl(out / fmt::format("region_{}.stl", i + 1), plan.regions[i].mesh);
+  if (plan.seed && !plan.seed->bpa_surface.triangles.empty()) mesh::write_mesh(out / "resection_bpa.stl", plan.seed->bpa_surface);
+  mesh::write_mesh(out / "femur_resected.stl", plan.femur_resected);
+  write_json_atomically(out / "resection.json", doc);
+
+  if (!a.quiet) {
+    for (const auto& m : plan.messages) std::cout << m << "\n";
+    std::cout << fmt::format("{} method: {} region(s), {:.1f} mm³ in total\n", a.method, plan.regions.size(),
+                             plan.total_volume_mm3);
+    for (std::size_t i = 0; i < plan.regions.size(); ++i)
+      std::cout << fmt::format("  region {}: {:.1f} mm³, max depth {:.2f} mm, {} o'clock\n", i + 1,
+                               plan.regions[i].volume_mm3, plan.regions[i].max_depth_mm, plan.regions[i].clock);
+    std::cout << fmt::format("{:<12} {:>10} {:>10} {:>10}\n", "motion", "target", "before", "after");
+    for (const auto& row : plan.closed_loop)
+      std::cout << fmt::format("{:<12} {:>10} {:>10.2f} {:>10.2f}\n", row.motion,
+                               row.target_deg ? fmt::format("{:.2f}", *row.target_deg) : std::string("-"),
+                               row.before_deg, row.after_deg);
+    std::cout << fmt::format("neck area {:.1f} → {:.1f} mm²; {:.0f} ms\n", plan.neck_area_before_mm2,
+                             plan.neck_area_after_mm2, total_ms);
+  }
+}
+
+void register_resect(CLI::App& root) {
+  auto* cmd = root.add_subcommand("resect", "Plan the resection that restores a target motion, verified by "
+                                            "re-simulation (§5.2, Figs. 5-14..5-17)");
+  auto a = std::make_shared<ResectArgs>();
+  cmd->add_option("--pelvis", a->pelvis, "Pelvis mesh (STL/OBJ/PLY/VTP, mm)")->required();
+  cmd->add_option("--femur", a->femur, "Femur mesh")->required();
+  cmd->add_option("--landmarks", a->landmarks, "Landmarks (.mrk.json or name,x,y,z CSV)")->required();
+  cmd->add_option("--target", a->targets, "MOTION:ANGLE to restore, e.g. ir90:14 (repeatable)")->required();
+  cmd->add_option("--method", a->method, "volume (level sets, default) or seed (the dissertation's point cloud)");
+  cmd->add_option("--margin", a->margin, "Safety margin around the pelvis (mm, volume method)");
+  cmd->add_option("--voxel", a->voxel, "Level-set voxel (mm)");
+  cmd->add_option("--step", a->step, "Largest angular step of the volume sweep (deg)");
+  cmd->add_option("--threshold", a->threshold, "Touching threshold of the collision test (mm)");
+  cmd->add_option("--mode", a->mode, "Narrow phase of the ROM search: exact or seed");
+  cmd->add_option("--side", a->side, "left or right (default: from the landmarks)");
+  cmd->add_option("--out", a->out, "Output directory")->required();
+  cmd->add_flag("--quiet", a->quiet, "No summary on stdout");
+  cmd->callback([a] { run_resect(*a); });
+}
+
+}  // namespace
+
+ORTHOSIM_REGISTER_COMMAND(register_resect);
+
+}  // namespace orthosim::cli

@@ -1,0 +1,78 @@
+// The only translation unit of resection/ that includes OpenVDB (DESIGN.md: OpenVDB headers
+// are slow to compile; keep them behind small interfaces). The sparse resection field is built
+// block by block with exact distances (swept_volume.cpp); OpenVDB turns it into a grid and
+// meshes its zero level. mesh/level_set.hpp (the phantom's wrapper) builds level sets from
+// meshes and implicit functions only, so this file adds "grid from given voxel values".
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/VolumeToMesh.h>
+
+#include <algorithm>
+#include <mutex>
+#include <unordered_set>
+
+#include "orthosim/mesh/measures.hpp"
+#include "orthosim/resection/swept_volume.hpp"
+
+namespace orthosim::resection {
+namespace {
+
+void init_openvdb() {
+  static std::once_flag once;
+  std::call_once(once, [] { openvdb::initialize(); });
+}
+
+}  // namespace
+
+mesh::TriangleMesh mesh_field(const SweptField& field, const VoxelRegion* only) {
+  init_openvdb();
+  constexpr int B = SweptField::kBlock;
+  const float background = static_cast<float>(field.band_mm);
+  openvdb::FloatGrid::Ptr grid = openvdb::FloatGrid::create(background);
+  grid->setTransform(openvdb::math::Transform::createLinearTransform(field.voxel_mm));
+  grid->setGridClass(openvdb::GRID_LEVEL_SET);
+  std::unordered_set<std::uint64_t> keep;
+  if (only)
+    for (const auto& q : only->voxels) keep.insert(SweptField::key(q[0], q[1], q[2]));
+  auto acc = grid->getAccessor();
+  for (const auto& blk : field.blocks) {
+    for (int a = 0; a < B; ++a)
+      for (int b = 0; b < B; ++b)
+        for (int c = 0; c < B; ++c) {
+          float s = blk.s[static_cast<std::size_t>((a * B + b) * B + c)];
+          const std::int32_t i = blk.origin[0] + a, j = blk.origin[1] + b, k = blk.origin[2] + c;
+          // Another region's inside voxels read "outside": its surface is not this region's.
+          if (only && s < 0 && !keep.count(SweptField::key(i, j, k))) s = background;
+          if (s >= background) continue;
+          acc.setValue(openvdb::Coord(i, j, k), s);
+        }
+  }
+  std::vector<openvdb::Vec3s> points;
+  std::vector<openvdb::Vec3I> tris;
+  std::vector<openvdb::Vec4I> quads;
+  openvdb::tools::volumeToMesh(*grid, points, tris, quads, 0.0, 0.0);
+  mesh::TriangleMesh out;
+  out.vertices.reserve(points.size());
+  for (const auto& p : points) out.vertices.emplace_back(p.x(), p.y(), p.z());
+  for (const auto& t : tris)
+    out.triangles.push_back({static_cast<std::int32_t>(t[0]), static_cast<std::int32_t>(t[1]), static_cast<std::int32_t>(t[2])});
+  for (const auto& q : quads) {
+    const auto& v = out.vertices;
+    const double d02 = (v[q[0]] - v[q[2]]).squaredNorm();
+    const double d13 = (v[q[1]] - v[q[3]]).squaredNorm();
+    const auto i = [&](int n) { return static_cast<std::int32_t>(q[n]); };
+    if (d02 <= d13) {
+      out.triangles.push_back({i(0), i(1), i(2)});
+      out.triangles.push_back({i(0), i(2), i(3)});
+    } else {
+      out.triangles.push_back({i(0), i(1), i(3)});
+      out.triangles.push_back({i(1), i(2), i(3)});
+    }
+  }
+  // OpenVDB's winding depends on its sign convention; ours is outward (DESIGN.md), so flip the
+  // whole mesh when the enclosed volume comes out negative.
+  if (!out.triangles.empty() && mesh::signed_volume(out) < 0)
+    for (auto& t : out.triangles) std::swap(t[1], t[2]);
+  return out;
+}
+
+}  // namespace orthosim::resection

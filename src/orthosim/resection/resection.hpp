@@ -1,0 +1,133 @@
+#pragma once
+// Resection planning (§5.2 end, §5.3, Figs. 5-14 to 5-17; issue 6): which bone to remove from the
+// femur so that a motion reaches the angle the surgeon wants to restore, verified by running the
+// ROM simulation again on the resected femur (closed loop).
+//
+// Methods:
+//  - volume (default): the femur ∩ pelvis swept over θ ∈ [θp, θt] in ≤ 0.25° steps plus a safety
+//    margin, as a level set (swept_volume.hpp); regions labelled; femur carved (carve.hpp).
+//  - seed: the dissertation's — collision points at 1° increments from θp to θt in femur
+//    coordinates, each also moved back along the motion to the pathologic angle to close the
+//    cone's hollow bottom (Fig. 5-15), a ball-pivoting surface (Open3D) smoothed (Fig. 5-17);
+//    its enclosed volume (generalised winding number, so holes of the ball-pivoting surface do
+//    not leak) is what is removed.
+// θp is the current ROM of the motion (the last free angle of the refined search); a target at
+// or below it needs no resection (empty result, volume 0, a message).
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "orthosim/anatomy/frames.hpp"
+#include "orthosim/mesh/triangle_mesh.hpp"
+#include "orthosim/resection/carve.hpp"
+#include "orthosim/resection/neck.hpp"
+#include "orthosim/rom/joint.hpp"
+
+namespace orthosim::resection {
+
+enum class Method { volume, seed };
+Method parse_method(const std::string& text, const std::string& source = "--method");
+std::string to_string(Method method);
+
+/// A motion and the angle to restore, "ir90:14".
+struct Target {
+  std::string motion;
+  double angle_deg = 0;
+};
+/// Parses "name:angle" (a built-in motion, a finite angle). InputError(source) otherwise.
+Target parse_target(const std::string& text, const std::string& source = "--target");
+
+struct ResectionOptions {
+  Method method = Method::volume;
+  double margin_mm = 0.5;      ///< safety margin around the pelvis (volume method)
+  double voxel_mm = 0.25;      ///< level-set voxel (volume method; the seed closure uses ≥ 0.4)
+  double sweep_step_deg = 0.25;  ///< angular step of the volume sweep (upper bound)
+  double seed_step_deg = 1.0;    ///< the dissertation's increment (seed method)
+  int seed_smoothing_iterations = 10;  ///< Taubin smoothing of the ball-pivoting surface
+  CarveOptions carve;
+  rom::RomOptions rom;         ///< the ROM search used before and after (closed loop)
+  bool closed_loop_all_six = true;  ///< also re-simulate the six §5.2 movements
+};
+
+struct Region {
+  double volume_mm3 = 0;
+  double max_depth_mm = 0;
+  double clock_hours = 12;
+  std::string clock;
+  Eigen::Vector3d centroid_mm = Eigen::Vector3d::Zero();  ///< femur coordinates
+  Eigen::AlignedBox3d bbox;                                ///< femur coordinates
+  std::size_t voxels = 0;
+  mesh::TriangleMesh mesh;  ///< watertight, outward
+};
+
+struct TargetSweep {
+  Target target;
+  double pathologic_deg = 0;  ///< current ROM of the motion (refined)
+  double pathologic_step_deg = 0;  ///< the dissertation's ROM (1° steps)
+  bool needs_resection = false;
+  std::size_t poses = 0;
+};
+
+struct ClosedLoopRow {
+  std::string motion;
+  std::optional<double> target_deg;  ///< set for the target motions
+  double before_deg = 0;
+  double after_deg = 0;
+  bool before_impinged = true;  ///< false: free up to the search limit
+  bool after_impinged = true;
+  bool reached() const { return !target_deg || after_deg >= *target_deg - 0.5; }
+};
+
+struct SeedDetails {
+  std::size_t collision_points = 0;   ///< femur and pelvis point of every contact, stacked over the 1° increments (Fig. 5-14)
+  std::size_t projected_points = 0;   ///< pelvis points placed at the end pose (Fig. 5-15B)
+  std::size_t cloud_points = 0;       ///< after down-sampling, fed to ball pivoting
+  std::vector<double> ball_radii_mm;
+  std::size_t bpa_triangles = 0;
+  std::size_t bpa_boundary_edges = 0;  ///< holes left by ball pivoting (0: closed)
+  double closure_voxel_mm = 0;
+  mesh::TriangleMesh bpa_surface;      ///< smoothed ball-pivoting surface, as fitted
+};
+
+struct ResectionPlan {
+  Method method = Method::volume;
+  ResectionOptions options;
+  std::vector<TargetSweep> sweeps;
+  std::vector<std::string> messages;
+  double total_volume_mm3 = 0;
+  std::vector<Region> regions;
+  mesh::TriangleMesh resection;       ///< all regions (empty when nothing is removed)
+  mesh::TriangleMesh femur_resected;  ///< the femur carved (the input femur when empty)
+  CarveReport carve;
+  std::vector<ClosedLoopRow> closed_loop;  ///< targets first, then the six movements
+  NeckAxis neck;
+  double neck_area_before_mm2 = 0, neck_area_after_mm2 = 0;
+  std::optional<double> alpha_before_deg, alpha_after_deg;
+  std::optional<SeedDetails> seed;
+  double femur_volume_before_mm3 = 0, femur_volume_after_mm3 = 0;
+  double time_rom_before_ms = 0, time_resection_ms = 0, time_carve_ms = 0, time_rom_after_ms = 0;
+  double sweep_queries_femur = 0, sweep_queries_pelvis = 0;
+};
+
+/// The hip as the planner needs it: both bones in their own coordinates and the frames.
+struct HipModel {
+  const mesh::TriangleMesh* pelvis = nullptr;
+  const mesh::TriangleMesh* femur = nullptr;
+  anatomy::HipFrames frames;
+  std::string source = "hip";  ///< names the inputs in errors
+};
+
+/// Plans the resection for all targets at once (the union of their volumes) and verifies it by
+/// the closed loop. InputError for unknown motions, a target beyond the search limit, bones
+/// touching at neutral. A target at or below the current ROM contributes nothing (message).
+ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& targets,
+                             const ResectionOptions& options = {});
+
+/// The poses pelvis_from_femur of a sweep from `from_deg` to `to_deg` along `motion` in equal
+/// steps no larger than `max_step_deg` (both ends included).
+std::vector<Eigen::Isometry3d> sweep_poses(const anatomy::HipFrames& frames, const rom::Motion& motion,
+                                           double from_deg, double to_deg, double max_step_deg);
+
+}  // namespace orthosim::resection
