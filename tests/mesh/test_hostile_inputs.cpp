@@ -209,7 +209,9 @@ TEST(HostileLandmarks, MarkupsDefectsEachGiveOneLine) {
 // Found by fuzz_markups: nlohmann::json throws out_of_range (406, "number overflow") for 1e999,
 // which parse_markups_json does not catch (it catches only parse_error), so a foreign exception
 // escapes the reader. Disabled until anatomy/landmarks.cpp catches nlohmann::json::exception
-// (reported to the lead); the expected behaviour is this one-line InputError.
+// (reported to the lead); the expected behaviour is this one-line InputError. The fuzzer's
+// input is kept in tests/fuzz/known_bugs/markups_number_overflow.mrk.json: move it into
+// tests/fuzz/corpus/markups/ and enable this test once fixed.
 TEST(HostileLandmarks, DISABLED_NumberOverflowInMarkupsIsAnInputError) {
   EXPECT_EQ(error_of([] {
               parse_markups_json(R"({"markups":[{"controlPoints":[{"label":"HC","position":[1e999,0,0]}]}]})", "d.mrk.json");
