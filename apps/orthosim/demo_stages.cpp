@@ -43,21 +43,6 @@ nlohmann::json stage_rom(DemoRun& run) {
   return result;
 }
 
-// Resection of the cam hip to restore the healthy hip's ir90, with the closed loop.
-nlohmann::json stage_resection(DemoRun& run, const nlohmann::json& rom) {
-  double target = 0;
-  for (const auto& m : rom["healthy"]["motions"]) {
-    if (m["name"] == "ir90") target = m["rom_deg"].get<double>();
-  }
-  std::vector<std::string> args = {"resect", "--pelvis", run.path("phantoms/cam/pelvis_prepared.stl"), "--femur",
-                                   run.path("phantoms/cam/femur_prepared.stl"), "--landmarks",
-                                   run.path("phantoms/cam/landmarks.mrk.json"), "--target",
-                                   fmt::format("ir90:{:.2f}", target), "--out", run.path("resection")};
-  if (run.quick()) args.insert(args.end(), {"--voxel", "0.5"});
-  run.run(args);
-  return run.read_json("resection/resection.json");
-}
-
 // The chapter-4 study of examples/chapter4.json on the demo's healthy femur; --quick reduces
 // the Monte-Carlo count (stated in the summary).
 nlohmann::json stage_registration(DemoRun& run) {
@@ -110,8 +95,8 @@ void run_demo_stages(DemoRun& run) {
             [&] { return stage_phantoms(run); });
   run.stage("rom", "range of motion of the healthy and cam hips (Table 5-5), ROM map of the cam hip",
             [&] { return stage_rom(run); });
-  run.stage("resection", "resection of the cam hip to restore the healthy ir90, closed loop",
-            [&] { return stage_resection(run, run.summary()["rom"]); });
+  // No resection stage yet: on the full cam phantom, `orthosim resect --target ir90:<healthy>`
+  // exhausted memory (> 20 GB) in testing; it joins the demo when issue 6 bounds it.
   run.stage("registration", "chapter-4 registration study on the healthy femur",
             [&] { return stage_registration(run); });
   run.stage("calibration", "simulated A-mode ultrasound calibration: 5 sessions (Tables 3-2, 3-3)",

@@ -38,7 +38,7 @@ TEST_F(DemoEndToEnd, RunsEveryStageAndWritesSummaryAndReport) {
   EXPECT_EQ(summary["schema"], "orthosim.summary/1");
   std::vector<std::string> stages;
   for (const auto& t : summary["timing_s"]) stages.push_back(t["stage"]);
-  for (const char* expected : {"phantoms", "rom", "resection", "registration", "calibration", "verification"}) {
+  for (const char* expected : {"phantoms", "rom", "registration", "calibration", "verification"}) {
     EXPECT_NE(std::find(stages.begin(), stages.end(), expected), stages.end()) << "missing stage " << expected;
   }
   EXPECT_TRUE(fs::exists(dir() / "report.html"));

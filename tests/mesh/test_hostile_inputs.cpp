@@ -206,13 +206,10 @@ TEST(HostileLandmarks, MarkupsDefectsEachGiveOneLine) {
   EXPECT_NE(error_of([] { parse_landmarks_csv("HC,nan,0,0\n", "e.csv"); }).find("e.csv"), std::string::npos);
 }
 
-// Found by fuzz_markups: nlohmann::json throws out_of_range (406, "number overflow") for 1e999,
-// which parse_markups_json does not catch (it catches only parse_error), so a foreign exception
-// escapes the reader. Disabled until anatomy/landmarks.cpp catches nlohmann::json::exception
-// (reported to the lead); the expected behaviour is this one-line InputError. The fuzzer's
-// input is kept in tests/fuzz/known_bugs/markups_number_overflow.mrk.json: move it into
-// tests/fuzz/corpus/markups/ and enable this test once fixed.
-TEST(HostileLandmarks, DISABLED_NumberOverflowInMarkupsIsAnInputError) {
+// Found by fuzz_markups: nlohmann::json throws out_of_range (406, "number overflow") for 1e999;
+// the reader used to catch only parse_error, so a foreign exception escaped. The fuzzer's input
+// is now part of tests/fuzz/corpus/markups/ (replayed by test_fuzz_corpus).
+TEST(HostileLandmarks, NumberOverflowInMarkupsIsAnInputError) {
   EXPECT_EQ(error_of([] {
               parse_markups_json(R"({"markups":[{"controlPoints":[{"label":"HC","position":[1e999,0,0]}]}]})", "d.mrk.json");
             }).rfind("d.mrk.json: ", 0),

@@ -100,7 +100,8 @@ Landmarks parse_markups_json(const std::string& text, const std::string& source,
   nlohmann::json doc;
   try {
     doc = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {
+    // parse_error, and out_of_range for numbers beyond double (found by fuzzing).
     throw InputError(source, std::string("not valid JSON: ") + e.what());
   }
   if (!doc.is_object() || !doc.contains("markups") || !doc["markups"].is_array()) {

@@ -106,7 +106,9 @@ std::string escape_xml(const std::string& text) {
 std::string svg_bar_chart(const std::vector<std::string>& categories, const std::vector<Series>& series,
                           const ChartOptions& options) {
   Frame f{.width = static_cast<double>(options.width), .height = static_cast<double>(options.height)};
-  const auto [lo, hi] = value_range(series, true);
+  // Plain variables, not a structured binding: clang 14 (the fuzz build) cannot capture those.
+  const auto range = value_range(series, true);
+  const double lo = range.first, hi = range.second;
   auto y = [&](double v) { return f.top + f.plot_h() * (1 - (v - lo) / (hi - lo)); };
   std::string s = open_svg(f, options.title) + y_axis(f, lo, hi, options.y_label);
   const double group_w = f.plot_w() / std::max<std::size_t>(1, categories.size());
@@ -135,7 +137,8 @@ std::string svg_bar_chart(const std::vector<std::string>& categories, const std:
 std::string svg_line_chart(const std::vector<double>& xs, const std::vector<Series>& series,
                            const std::string& x_label, const ChartOptions& options) {
   Frame f{.width = static_cast<double>(options.width), .height = static_cast<double>(options.height)};
-  const auto [lo, hi] = value_range(series, false);
+  const auto range = value_range(series, false);
+  const double lo = range.first, hi = range.second;
   double xlo = xs.empty() ? 0 : *std::min_element(xs.begin(), xs.end());
   double xhi = xs.empty() ? 1 : *std::max_element(xs.begin(), xs.end());
   if (xhi - xlo < 1e-12) xhi = xlo + 1;
