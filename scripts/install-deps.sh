@@ -14,7 +14,7 @@ packages=(
   libgtest-dev libgmock-dev  # tests
   libbenchmark-dev       # make bench
   libopenvdb-dev libboost-iostreams-dev  # level sets: phantoms, resection volumes
-  libopen3d-dev          # ball pivoting (seed resection), peer ICP in benchmarks
+  libopen3d-dev          # Open3D: ball pivoting (seed resection), peer ICP in benchmarks
   libfcl-dev             # peer collision library in benchmarks
   clang libclang-rt-14-dev  # libFuzzer targets (make fuzz)
   chromium               # the report's browser test (headless screenshot of report.html)
