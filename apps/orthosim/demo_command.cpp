@@ -102,6 +102,7 @@ void register_demo_command(CLI::App& root) {
       write_json_atomically(staging / "summary.json", summary);
       report::DirectoryReportOptions report_options;
       report_options.title = "orthosim demo — planning report on the built-in phantoms";
+      report_options.shown_directory = out.string();  // where it will be, not the staging folder
       const auto report = report::build_directory_report(staging, report_options);
       write_text_atomically(staging / "report.html", report.html);
       fs::remove_all(out, ec);

@@ -49,7 +49,8 @@ DirectoryReport build_directory_report(const fs::path& dir, const DirectoryRepor
     if (doc.schema.rfind("orthosim.summary", 0) == 0) summary = doc.json.dump();
   }
   report.html = render_page(options.title,
-                            fmt::format("{} outputs from {}", outputs.documents.size(), dir.string()),
+                            fmt::format("{} outputs from {}", outputs.documents.size(),
+                                        options.shown_directory.empty() ? dir.string() : options.shown_directory),
                             sections, summary, context.viewers > 0);
   return report;
 }

@@ -11,6 +11,7 @@ namespace orthosim::report {
 struct DirectoryReportOptions {
   std::string title = "orthosim planning report";
   bool include_3d = true;  ///< embed meshes for the WebGL views
+  std::string shown_directory;  ///< the folder name the subtitle shows (default: `dir`)
 };
 
 struct DirectoryReport {
