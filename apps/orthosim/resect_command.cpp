@@ -15,6 +15,7 @@
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/io.hpp"
 #include "orthosim/resection/resection.hpp"
+#include "orthosim/rom/joint.hpp"
 
 namespace orthosim::cli {
 namespace {
@@ -108,6 +109,10 @@ void run_resect(const ResectArgs& a) {
   doc["neck_axis"] = {{"head_centre_mm", vec_json(plan.neck.head_centre)}, {"axis", vec_json(plan.neck.axis)},
                       {"head_radius_mm", plan.neck.head_radius_mm}};
   doc["alpha_deg"] = {{"before", opt_json(plan.alpha_before_deg)}, {"after", opt_json(plan.alpha_after_deg)}};
+  if (plan.alpha_region_clock_h)
+    doc["alpha_at_resection_deg"] = {{"clock", rom::clock_text(*plan.alpha_region_clock_h)},
+                                     {"before", opt_json(plan.alpha_region_before_deg)},
+                                     {"after", opt_json(plan.alpha_region_after_deg)}};
   doc["femur_volume_mm3"] = {{"before", plan.femur_volume_before_mm3}, {"after", plan.femur_volume_after_mm3}};
   doc["carve"] = {{"refined_splits", plan.carve.refined_splits}, {"moved_vertices", plan.carve.moved_vertices},
                   {"flipped_triangles", plan.carve.flipped_triangles}, {"max_residual_mm", plan.carve.max_residual_mm}};
@@ -161,6 +166,12 @@ void run_resect(const ResectArgs& a) {
       std::cout << fmt::format("{:<12} {:>10} {:>10.2f} {:>10.2f}\n", row.motion,
                                row.target_deg ? fmt::format("{:.2f}", *row.target_deg) : std::string("-"),
                                row.before_deg, row.after_deg);
+    auto deg = [](const std::optional<double>& v) { return v ? fmt::format("{:.1f}°", *v) : std::string("n/a"); };
+    std::cout << fmt::format("alpha angle (max) {} → {}", deg(plan.alpha_before_deg), deg(plan.alpha_after_deg));
+    if (plan.alpha_region_clock_h)
+      std::cout << fmt::format("; at {} o'clock {} → {}", rom::clock_text(*plan.alpha_region_clock_h),
+                               deg(plan.alpha_region_before_deg), deg(plan.alpha_region_after_deg));
+    std::cout << "\n";
     std::cout << fmt::format("neck area {:.1f} → {:.1f} mm²; {:.0f} ms\n", plan.neck_area_before_mm2,
                              plan.neck_area_after_mm2, total_ms);
   }

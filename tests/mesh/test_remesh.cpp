@@ -86,5 +86,36 @@ TEST(Remesh, RejectsABadLimitAndAnAbsurdResult) {
   EXPECT_THROW(remesh_max_edge(m, 40.0), InputError);
 }
 
+TEST(Remesh, ZoneIsRefinedConformingAndTheRestKeepsItsFacets) {
+  // A UV sphere has slivers at its poles (the shape that made the old carve refinement cycle):
+  // refine only the cap x > 12 to 0.35 mm.
+  const TriangleMesh original = make_uv_sphere(Eigen::Vector3d::Zero(), 25.0, 48, 24);
+  TriangleMesh m = original;
+  const double volume = signed_volume(m), area = surface_area(m);
+  const auto in_cap = [](const Eigen::Vector3d& p) { return p.x() > 12.0; };
+  const RemeshReport r = remesh_max_edge(m, 0.35, in_cap);
+  EXPECT_GT(r.triangles_after, 10 * r.triangles_before);
+  EXPECT_LE(r.max_edge_after_mm, 0.35);
+  for (std::size_t t = 0; t < m.triangle_count(); ++t) {
+    const bool in_zone = in_cap(m.corner(t, 0)) || in_cap(m.corner(t, 1)) || in_cap(m.corner(t, 2));
+    if (!in_zone) continue;
+    for (int k = 0; k < 3; ++k) EXPECT_LE((m.corner(t, k) - m.corner(t, (k + 1) % 3)).norm(), 0.35 + 1e-12);
+  }
+  // Far from the cap nothing changed: the facets with every corner at x < −5 are the original ones.
+  auto far_facets = [](const TriangleMesh& mesh) {
+    std::size_t n = 0;
+    for (std::size_t t = 0; t < mesh.triangle_count(); ++t)
+      n += (mesh.corner(t, 0).x() < -5 && mesh.corner(t, 1).x() < -5 && mesh.corner(t, 2).x() < -5) ? 1 : 0;
+    return n;
+  };
+  EXPECT_EQ(far_facets(m), far_facets(original));
+  EXPECT_NEAR(signed_volume(m), volume, 1e-9 * volume);
+  EXPECT_NEAR(surface_area(m), area, 1e-9 * area);
+  const MeshCheck k = check_mesh(m);
+  EXPECT_TRUE(k.watertight()) << k.boundary_edges << " boundary edges";
+  EXPECT_TRUE(k.manifold());
+  EXPECT_TRUE(k.outward_oriented());
+}
+
 }  // namespace
 }  // namespace orthosim::mesh

@@ -243,8 +243,14 @@ AlphaAngleResult measure_alpha_angle(const mesh::TriangleMesh& femur,
   Eigen::Vector3d centre = head_centre_guess;
   double radius = 0.0;
   AlphaAngleResult result;
+  if (options.frame) {
+    centre = options.frame->head_centre;
+    radius = options.frame->head_radius;
+    axis = options.frame->neck_axis.normalized();
+    if (!(radius > 0) || !axis.allFinite()) throw InputError(options.source, "the given head/neck frame is not valid");
+  }
   // Two rounds: head cap fit ↔ neck axis, each improving the other.
-  for (int round = 0; round < 3; ++round) {
+  for (int round = 0; round < (options.frame ? 0 : 3); ++round) {
     const double reach = radius > 0.0 ? 1.4 * radius : 40.0;
     const geometry::SphereFit fit = fit_head(femur, centre, reach, axis, round == 0 ? 120.0 : 100.0,
                                              options.source, &result.head_fit_points);

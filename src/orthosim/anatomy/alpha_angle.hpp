@@ -70,6 +70,15 @@ struct AlphaAngleOptions {
   /// Clock step of the sweep that finds the maximum (degrees of clock angle).
   double sweep_step_deg = 5.0;
   std::string source = "femur";
+  /// Measure in a given head sphere and neck axis instead of fitting them: a before/after
+  /// comparison (resection planning) uses the pre-operative frame for both, otherwise removing
+  /// bone on one side of the neck tilts the fitted axis and moves every clock plane.
+  struct Frame {
+    Eigen::Vector3d head_centre;
+    double head_radius;
+    Eigen::Vector3d neck_axis;  ///< unit, head centre → neck
+  };
+  std::optional<Frame> frame;
 };
 
 struct ClockAlpha {

@@ -19,7 +19,9 @@ double squared_length(const TriangleMesh& mesh, const std::array<std::int32_t, 2
 
 }  // namespace
 
-RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm) {
+RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm) { return remesh_max_edge(mesh, max_edge_mm, {}); }
+
+RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm, const VertexZone& zone) {
   if (!(max_edge_mm > 0) || !std::isfinite(max_edge_mm)) {
     throw InputError("--max-edge", fmt::format("must be a positive length in mm, got {}", max_edge_mm));
   }
@@ -39,10 +41,25 @@ RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm) {
     }
   }
 
+  // Which vertices lie in the zone (all of them without one); midpoints are tested as they
+  // appear.
+  std::vector<std::uint8_t> in_zone(mesh.vertices.size(), 1);
+  if (zone)
+    for (std::size_t i = 0; i < mesh.vertices.size(); ++i) in_zone[i] = zone(mesh.vertices[i]) ? 1 : 0;
+  auto triangle_in_zone = [&](std::size_t t) {
+    const auto& tri = mesh.triangles[t];
+    return in_zone[static_cast<std::size_t>(tri[0])] || in_zone[static_cast<std::size_t>(tri[1])] ||
+           in_zone[static_cast<std::size_t>(tri[2])];
+  };
+
   // Refuse before working when the result would be absurdly large: bisection to the limit
   // makes about 2·(L/limit)² triangles out of one whose longest edge is L.
   double predicted = 0;
   for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+    if (!triangle_in_zone(t)) {
+      predicted += 1;
+      continue;
+    }
     double longest2 = 0;
     for (int k = 0; k < 3; ++k) longest2 = std::max(longest2, (mesh.corner(t, k) - mesh.corner(t, (k + 1) % 3)).squaredNorm());
     if (!std::isfinite(longest2)) throw InputError("mesh", fmt::format("triangle {} has a non-finite corner", t + 1));
@@ -58,10 +75,23 @@ RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm) {
     const EdgeTable table = build_edge_table(mesh);
     std::vector<char> marked(table.edges.size(), 0);
     std::size_t count = 0;
-    for (std::size_t e = 0; e < table.edges.size(); ++e) {
-      if (squared_length(mesh, table.edges[e]) > limit2) {
-        marked[e] = 1;
-        ++count;
+    if (zone) {
+      for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+        if (!triangle_in_zone(t)) continue;
+        for (std::size_t k = 0; k < 3; ++k) {
+          const auto e = static_cast<std::size_t>(table.edge_of_half_edge[3 * t + k]);
+          if (!marked[e] && squared_length(mesh, table.edges[e]) > limit2) {
+            marked[e] = 1;
+            ++count;
+          }
+        }
+      }
+    } else {
+      for (std::size_t e = 0; e < table.edges.size(); ++e) {
+        if (squared_length(mesh, table.edges[e]) > limit2) {
+          marked[e] = 1;
+          ++count;
+        }
       }
     }
     if (count == 0) break;
@@ -107,6 +137,7 @@ RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm) {
       const auto& [a, b] = table.edges[e];
       midpoint[e] = static_cast<std::int32_t>(mesh.vertices.size());
       mesh.vertices.push_back(0.5 * (mesh.vertices[static_cast<std::size_t>(a)] + mesh.vertices[static_cast<std::size_t>(b)]));
+      in_zone.push_back(zone ? (zone(mesh.vertices.back()) ? 1 : 0) : 1);
     }
     std::vector<std::array<std::int32_t, 3>> next;
     next.reserve(nt * 2);
@@ -145,6 +176,7 @@ RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm) {
   report.vertices_after = mesh.vertices.size();
   double max2 = 0;
   for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+    if (!triangle_in_zone(t)) continue;
     for (int k = 0; k < 3; ++k) max2 = std::max(max2, (mesh.corner(t, k) - mesh.corner(t, (k + 1) % 3)).squaredNorm());
   }
   report.max_edge_after_mm = std::sqrt(max2);

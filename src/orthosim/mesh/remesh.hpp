@@ -3,6 +3,9 @@
 // sphere tree are of similar size), by conforming longest-edge bisection: the surface is kept
 // exactly (new vertices are edge midpoints; nothing moves, nothing is smoothed).
 #include <cstddef>
+#include <functional>
+
+#include <Eigen/Core>
 
 #include "orthosim/mesh/triangle_mesh.hpp"
 
@@ -14,7 +17,7 @@ struct RemeshReport {
   std::size_t vertices_before = 0;
   std::size_t vertices_after = 0;
   std::size_t passes = 0;         ///< bisection rounds
-  double max_edge_after_mm = 0;   ///< longest edge of the result (≤ the limit)
+  double max_edge_after_mm = 0;   ///< longest edge of the result in the zone (≤ the limit)
 };
 
 /// Splits edges in place until every edge is ≤ max_edge_mm. Each round marks the edges longer
@@ -25,5 +28,13 @@ struct RemeshReport {
 /// InputError when max_edge_mm is not positive and finite, or when the result would exceed
 /// 50 million triangles.
 RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm);
+
+/// A vertex predicate selecting where to refine.
+using VertexZone = std::function<bool(const Eigen::Vector3d&)>;
+
+/// The same, but only edges of triangles with a corner in `zone` start long enough to split;
+/// the closure still splits neighbours outside the zone so the mesh stays conforming. Used to
+/// refine the femur around a resection without touching the rest (resection/carve.hpp).
+RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm, const VertexZone& zone);
 
 }  // namespace orthosim::mesh

@@ -2,8 +2,9 @@
 // Removing a solid from the femur surface without re-sampling the rest of it: the femur minus
 // the resection volume, as a mesh that keeps every original facet away from the cut.
 //
-// Triangles near the solid are refined by conforming edge bisection (the neighbour across a
-// split edge is split at the same midpoint, so no T-junction appears) down to `max_edge_mm`;
+// Triangles near the solid are refined by conforming longest-edge bisection (mesh/remesh.hpp:
+// the neighbour across a split edge is split at the same midpoint, so no T-junction appears)
+// down to `max_edge_mm`;
 // then every vertex inside the solid is moved along the gradient of the solid's signed distance
 // onto its boundary (a few Newton steps p ← p − u(p)·∇u(p)). The topology does not change, so a
 // closed manifold femur stays closed and manifold; facets away from the cut are untouched, so

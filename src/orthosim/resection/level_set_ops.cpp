@@ -4,6 +4,7 @@
 // meshes its zero level. mesh/level_set.hpp (the phantom's wrapper) builds level sets from
 // meshes and implicit functions only, so this file adds "grid from given voxel values".
 #include <openvdb/openvdb.h>
+#include <openvdb/tools/SignedFloodFill.h>
 #include <openvdb/tools/VolumeToMesh.h>
 
 #include <algorithm>
@@ -46,6 +47,10 @@ mesh::TriangleMesh mesh_field(const SweptField& field, const VoxelRegion* only) 
           acc.setValue(openvdb::Coord(i, j, k), s);
         }
   }
+  // Voxels never sampled read +band ("outside"). Deep inside a solid whose band alone was
+  // sampled (the resected femur, resection.cpp) that is wrong and would mesh an inner shell:
+  // the flood fill gives every unsampled region enclosed by inside values the inside sign.
+  openvdb::tools::signedFloodFill(grid->tree());
   std::vector<openvdb::Vec3s> points;
   std::vector<openvdb::Vec3I> tris;
   std::vector<openvdb::Vec4I> quads;

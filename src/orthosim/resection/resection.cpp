@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <tbb/parallel_for.h>
 
+#include "orthosim/anatomy/alpha_angle.hpp"
 #include "orthosim/collision/collision.hpp"
 #include "orthosim/core/error.hpp"
 #include "orthosim/mesh/checks.hpp"
@@ -104,10 +105,11 @@ Region describe_region(const VoxelRegion& vr, mesh::TriangleMesh mesh, const Nec
 }
 
 /// Signed distance to a closed-by-winding-number surface: magnitude from the closest point,
-/// sign from the generalised winding number (inside when ≥ ½).
+/// sign from the generalised winding number (inside when ≥ ½). It owns a copy of the surface:
+/// the plan moves the ball-pivoting mesh into its details while this solid is still in use.
 class WindingSolid {
  public:
-  explicit WindingSolid(const mesh::TriangleMesh& s) : surface_(s), query_(s, {}, {}, "seed surface") {}
+  explicit WindingSolid(mesh::TriangleMesh s) : surface_(std::move(s)), query_(surface_, {}, {}, "seed surface") {}
   double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
     const auto c = query_.closest_point(p);
     const double d = std::sqrt(c.squared_distance);
@@ -122,7 +124,7 @@ class WindingSolid {
   }
 
  private:
-  const mesh::TriangleMesh& surface_;
+  mesh::TriangleMesh surface_;  // declared before query_, which is built from it
   spatial::PointMeshQuery query_;
 };
 
@@ -426,6 +428,38 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
   plan.neck_area_before_mm2 = minimum_neck_section(femur, plan.neck).min_area_mm2;
   plan.neck_area_after_mm2 = plan.regions.empty() ? plan.neck_area_before_mm2
                                                   : minimum_neck_section(plan.femur_resected, plan.neck).min_area_mm2;
+  // Alpha angle before/after (Nötzli, §2.2), both in the pre-operative head sphere and neck axis:
+  // the resection should bring the cam's maximum down.
+  // A femur whose head or neck the measurement cannot find leaves it unreported, with a note.
+  {
+    const Eigen::Matrix3d axes = frames.femur_from_femoral_frame.linear();
+    const Eigen::Vector3d superior = axes.col(2);
+    const Eigen::Vector3d anterior = -anatomy::side_sign(frames.side) * axes.col(1);
+    std::optional<anatomy::AlphaAngleOptions::Frame> reference;  // the pre-operative head and neck
+    auto alpha = [&](const mesh::TriangleMesh& m, const char* which,
+                     std::optional<double> clock_h = std::nullopt) -> std::optional<double> {
+      anatomy::AlphaAngleOptions ao;
+      ao.source = hip.source;
+      ao.frame = reference;
+      try {
+        const auto r = anatomy::measure_alpha_angle(m, frames.head_centre_mm, superior, anterior, ao, clock_h);
+        if (!reference) reference = anatomy::AlphaAngleOptions::Frame{r.head_centre, r.head_radius, r.neck_axis};
+        if (std::isfinite(r.max_alpha_deg)) return r.max_alpha_deg;
+        plan.messages.push_back(fmt::format("alpha angle {}: the contour never exceeds the head radius", which));
+      } catch (const InputError& e) {
+        plan.messages.push_back(fmt::format("alpha angle {} not measured: {}", which, e.what()));
+      }
+      return std::nullopt;
+    };
+    plan.alpha_before_deg = alpha(femur, "before");
+    plan.alpha_after_deg = plan.regions.empty() ? plan.alpha_before_deg : alpha(plan.femur_resected, "after");
+    if (!plan.regions.empty() && reference) {
+      const double h = plan.regions.front().clock_hours;
+      plan.alpha_region_clock_h = h;
+      plan.alpha_region_before_deg = alpha(femur, "before at the resection", h);
+      plan.alpha_region_after_deg = alpha(plan.femur_resected, "after at the resection", h);
+    }
+  }
   for (const auto& row : plan.closed_loop)
     if (row.target_deg && !row.reached())
       plan.messages.push_back(fmt::format("{}: the resected femur reaches {:.2f}°, short of the target {:.2f}°",

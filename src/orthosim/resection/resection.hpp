@@ -104,7 +104,10 @@ struct ResectionPlan {
   std::vector<ClosedLoopRow> closed_loop;  ///< targets first, then the six movements
   NeckAxis neck;
   double neck_area_before_mm2 = 0, neck_area_after_mm2 = 0;
-  std::optional<double> alpha_before_deg, alpha_after_deg;
+  std::optional<double> alpha_before_deg, alpha_after_deg;  ///< maximum over the clock (Nötzli)
+  /// The alpha angle at the clock of the largest region (where the bone was removed), before and
+  /// after; unset without a region.
+  std::optional<double> alpha_region_clock_h, alpha_region_before_deg, alpha_region_after_deg;
   std::optional<SeedDetails> seed;
   double femur_volume_before_mm3 = 0, femur_volume_after_mm3 = 0;
   double time_rom_before_ms = 0, time_resection_ms = 0, time_carve_ms = 0, time_rom_after_ms = 0;

@@ -1,0 +1,140 @@
+// Acceptance of issue 6 on the hip phantoms (issue 3): the cam femur resected to the healthy
+// femur's ir90 reaches it in the closed loop, the bone removed lies on the cam side of the
+// head–neck junction, a reachable target removes nothing, and the dissertation's seed method
+// gives a closed surface and a closed-loop figure without hollowing the femur.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+
+#include "orthosim/anatomy/frames.hpp"
+#include "orthosim/mesh/checks.hpp"
+#include "orthosim/mesh/measures.hpp"
+#include "orthosim/phantom/hip_phantom.hpp"
+#include "orthosim/resection/resection.hpp"
+#include "orthosim/rom/hip_setup.hpp"
+#include "orthosim/rom/motion.hpp"
+
+namespace orthosim::resection {
+namespace {
+
+constexpr std::size_t kFacets = 40000;  // as the ROM acceptance tests: fast, same shapes
+
+const phantom::HipPhantom& phantom_of(phantom::HipVariant v) {
+  static std::map<int, phantom::HipPhantom> cache;
+  auto it = cache.find(static_cast<int>(v));
+  if (it == cache.end()) {
+    phantom::HipPhantomParameters p;
+    p.variant = v;
+    it = cache.emplace(static_cast<int>(v), phantom::make_hip_phantom(phantom::low_resolution(p, kFacets))).first;
+  }
+  return it->second;
+}
+
+double healthy_ir90_deg() {
+  static const double deg = [] {
+    const auto& h = phantom_of(phantom::HipVariant::kHealthy);
+    rom::RomOptions o;
+    const auto hip = rom::prepare_hip(h.pelvis, h.femur, h.landmarks, {}, o, "pelvis", "femur");
+    const auto r = rom::simulate_motion(hip->model, rom::builtin_motion("ir90"), o);
+    EXPECT_TRUE(r.search.impinged);
+    return r.search.rom_deg;
+  }();
+  return deg;
+}
+
+HipModel hip_of(const phantom::HipPhantom& ph) {
+  HipModel hip;
+  hip.pelvis = &ph.pelvis;
+  hip.femur = &ph.femur;
+  hip.frames = anatomy::build_hip_frames(ph.landmarks, {}, &ph.pelvis, &ph.femur);
+  hip.source = "phantom";
+  return hip;
+}
+
+/// Clock distance in hours on the 12-hour dial.
+double clock_gap_h(double a, double b) {
+  const double d = std::fmod(std::abs(a - b), 12.0);
+  return std::min(d, 12.0 - d);
+}
+
+TEST(PhantomResection, CamFemurResectedToTheHealthyIr90ReachesItOnTheCamSide) {
+  const auto& cam = phantom_of(phantom::HipVariant::kCam);
+  const double target = healthy_ir90_deg();
+  ResectionOptions o;
+  o.closed_loop_all_six = true;
+  const auto plan = plan_resection(hip_of(cam), {{"ir90", target}}, o);
+  std::cerr << "healthy ir90 " << target << "°, cam " << plan.closed_loop[0].before_deg << "° -> "
+            << plan.closed_loop[0].after_deg << "°, " << plan.total_volume_mm3 << " mm3 in " << plan.regions.size()
+            << " region(s); " << plan.time_resection_ms + plan.time_carve_ms << " ms\n";
+
+  ASSERT_EQ(plan.sweeps.size(), 1u);
+  EXPECT_TRUE(plan.sweeps[0].needs_resection);
+  EXPECT_LT(plan.sweeps[0].pathologic_deg, target - 5.0);  // the cam blocks ir90 well before
+  ASSERT_FALSE(plan.regions.empty());
+  EXPECT_GT(plan.total_volume_mm3, 20.0);
+  // The closed loop: the target is restored (≥ θt − 0.5°) and no motion loses range.
+  ASSERT_EQ(plan.closed_loop.size(), 7u);
+  EXPECT_EQ(plan.closed_loop[0].motion, "ir90");
+  EXPECT_GE(plan.closed_loop[0].after_deg, target - 0.5);
+  for (const auto& row : plan.closed_loop) EXPECT_GE(row.after_deg, row.before_deg - 0.05) << row.motion;
+
+  // Where: on the lesion's arc of the neck clock, at the head–neck junction (in front of the
+  // head's equator towards the neck, near the head's surface), not on the head or the shaft.
+  const auto& largest = plan.regions.front();
+  EXPECT_LE(clock_gap_h(largest.clock_hours, cam.parameters.cam_clock_h), 2.0) << largest.clock;
+  const Eigen::Vector3d from_centre = largest.centroid_mm - cam.truth.head_centre_mm;
+  const double theta = std::acos(from_centre.normalized().dot(cam.truth.neck_axis)) * 180.0 / M_PI;
+  EXPECT_LT(theta, 80.0);
+  EXPECT_GT(theta, 20.0);
+  EXPECT_NEAR(from_centre.norm(), cam.truth.head_radius_mm, 6.0);
+  EXPECT_LE(largest.max_depth_mm, cam.truth.cam_height_mm + o.margin_mm + 0.5);
+
+  // Outputs: watertight, and the femur lost about the planned volume.
+  EXPECT_TRUE(mesh::check_mesh(plan.resection).watertight());
+  EXPECT_TRUE(mesh::check_mesh(plan.femur_resected).valid_solid());
+  const double removed = plan.femur_volume_before_mm3 - plan.femur_volume_after_mm3;
+  EXPECT_NEAR(removed, plan.total_volume_mm3, 0.25 * plan.total_volume_mm3);
+  // Safety figures are reported; the neck is not thinned by a junction resection.
+  ASSERT_TRUE(plan.alpha_before_deg && plan.alpha_after_deg);
+  EXPECT_LE(*plan.alpha_after_deg, *plan.alpha_before_deg + 0.5);
+  EXPECT_GT(plan.neck_area_after_mm2, 0.95 * plan.neck_area_before_mm2);
+}
+
+TEST(PhantomResection, HealthyFemurWithAReachableTargetRemovesNothing) {
+  const auto& healthy = phantom_of(phantom::HipVariant::kHealthy);
+  const double target = healthy_ir90_deg() - 2.0;
+  const auto plan = plan_resection(hip_of(healthy), {{"ir90", target}}, {});
+  EXPECT_FALSE(plan.sweeps.at(0).needs_resection);
+  EXPECT_EQ(plan.total_volume_mm3, 0.0);
+  EXPECT_TRUE(plan.regions.empty());
+  EXPECT_EQ(plan.femur_resected.triangle_count(), healthy.femur.triangle_count());
+  ASSERT_FALSE(plan.messages.empty());
+  EXPECT_NE(plan.messages[0].find("no resection needed"), std::string::npos);
+}
+
+TEST(PhantomResection, SeedMethodGivesAClosedSurfaceAndAClosedLoopWithoutHollowingTheFemur) {
+  const auto& cam = phantom_of(phantom::HipVariant::kCam);
+  const double target = healthy_ir90_deg();
+  ResectionOptions o;
+  o.method = Method::seed;
+  const auto plan = plan_resection(hip_of(cam), {{"ir90", target}}, o);
+  std::cerr << "seed method: " << plan.total_volume_mm3 << " mm3, ir90 " << plan.closed_loop[0].before_deg
+            << "° -> " << plan.closed_loop[0].after_deg << "° (target " << target << "°)\n";
+  ASSERT_TRUE(plan.seed.has_value());
+  EXPECT_GT(plan.seed->collision_points, 100u);
+  EXPECT_GT(plan.seed->bpa_triangles, 100u);
+  ASSERT_FALSE(plan.resection.triangles.empty());
+  EXPECT_TRUE(mesh::check_mesh(plan.resection).watertight());
+  ASSERT_EQ(plan.closed_loop.size(), 7u);  // the target, then all six movements
+  for (const auto& row : plan.closed_loop) EXPECT_GE(row.after_deg, row.before_deg - 0.05) << row.motion;
+  // The resected femur is re-sampled as a whole: it must stay a solid bone, not a shell (its
+  // volume drops by the resection, up to the re-sampling error), and keep its neck.
+  EXPECT_TRUE(mesh::check_mesh(plan.femur_resected).valid_solid());
+  const double expected = plan.femur_volume_before_mm3 - plan.total_volume_mm3;
+  EXPECT_NEAR(plan.femur_volume_after_mm3, expected, 0.003 * plan.femur_volume_before_mm3);
+  EXPECT_GT(plan.neck_area_after_mm2, 0.9 * plan.neck_area_before_mm2);
+}
+
+}  // namespace
+}  // namespace orthosim::resection
