@@ -9,6 +9,7 @@
 #include "orthosim/calibration/probe_model.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 #include "orthosim/core/transform.hpp"
 
 namespace orthosim::calibration {
@@ -234,17 +235,15 @@ UsSession parse_us_session_csv(const std::string& text, const std::string& sourc
   return s;
 }
 
+UsSession parse_us_session(const std::string& text, const std::string& source) {
+  if (std::filesystem::path(source).extension() == ".csv") return parse_us_session_csv(text, source);
+  // parse_json_input, not json::parse: a number beyond double ("1e400") threw json::out_of_range
+  // past the parse_error handler here, and a duplicate key was silently taken last (issue 10).
+  return parse_us_session_json(parse_json_input(text, source), source);
+}
+
 UsSession read_us_session(const std::filesystem::path& path) {
-  const std::string text = read_file(path);
-  const std::string source = path.string();
-  if (path.extension() == ".csv") return parse_us_session_csv(text, source);
-  json doc;
-  try {
-    doc = json::parse(text);
-  } catch (const json::parse_error& e) {
-    throw InputError(source, std::string("not valid JSON: ") + e.what());
-  }
-  return parse_us_session_json(doc, source);
+  return parse_us_session(read_file(path), path.string());
 }
 
 json us_session_to_json(const UsSession& s) {

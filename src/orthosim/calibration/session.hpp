@@ -51,6 +51,10 @@ struct UsSession {
 
 /// Reads `.json` or `.csv` (by extension; anything else is tried as JSON).
 UsSession read_us_session(const std::filesystem::path& path);
+/// The same from the file's bytes: `source` (the path) names it in errors and, by its
+/// extension, chooses the form. JSON goes through parse_json_input (numbers beyond double and
+/// duplicate keys are InputErrors).
+UsSession parse_us_session(const std::string& text, const std::string& source);
 /// Validates and converts a session document; `source` names it in errors.
 UsSession parse_us_session_json(const nlohmann::json& doc, const std::string& source);
 UsSession parse_us_session_csv(const std::string& text, const std::string& source);

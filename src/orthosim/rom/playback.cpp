@@ -8,6 +8,7 @@
 #include <tbb/parallel_for.h>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 #include "orthosim/core/transform.hpp"
 
 namespace orthosim::rom {
@@ -105,12 +106,9 @@ std::string tracking_csv(const std::vector<TrackedFrame>& frames) {
 }
 
 Registration parse_registration_json(const std::string& text, const std::string& source) {
-  nlohmann::json doc;
-  try {
-    doc = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw InputError(source, std::string("invalid JSON: ") + e.what());
-  }
+  // parse_json_input, not json::parse: a number beyond double threw json::out_of_range past the
+  // parse_error handler, and a bone registered twice silently took the last matrix (issue 10).
+  nlohmann::json doc = parse_json_input(text, source);
   if (!doc.is_object()) throw InputError(source, "expected a JSON object");
   Registration r;
   auto get = [&](const char* forward, const char* inverse) {
