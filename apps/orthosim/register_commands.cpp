@@ -297,14 +297,8 @@ void add_study(CLI::App& group) {
   cmd->add_option("--config", *config, "study JSON (see examples/chapter4.json)")->required();
   cmd->add_option("--out", *out, "output directory")->required();
   cmd->callback([=]() {
-    const std::string text = read_file(*config);
-    nlohmann::json j;
-    try {
-      j = nlohmann::json::parse(text);
-    } catch (const nlohmann::json::exception& e) {
-      throw InputError(*config, std::string("invalid JSON: ") + e.what());
-    }
-    const auto study = registration::parse_study_config(j, fs::path(*config).parent_path(), *config);
+    // The library's text entry point, which the fuzz target `study` calls too (issue 10).
+    const auto study = registration::parse_study_config_text(read_file(*config), fs::path(*config).parent_path(), *config);
     const Model m = load_model(study.model, study.landmarks);
     const auto surface = make_surface(m, study.roi_z);
     nlohmann::json target_info;

@@ -1,11 +1,13 @@
 #include "orthosim/registration/study.hpp"
 
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include <fmt/format.h>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 
 namespace orthosim::registration {
 
@@ -22,6 +24,32 @@ double non_negative(const nlohmann::json& j, const char* key, const std::string&
   const double x = number(j, key, source);
   if (x < 0) throw InputError(source, std::string("\"") + key + "\" must be ≥ 0");
   return x;
+}
+
+// A whole number in [lo, hi]. The bound matters: static_cast<int> of 1e30 is undefined
+// behaviour (UBSan float-cast-overflow), so "mc": 1e30 must be refused here (issue 10).
+int whole_number(const nlohmann::json& j, const char* key, double lo, double hi, const std::string& source) {
+  const double x = number(j, key, source);
+  if (x < lo || x > hi || x != std::floor(x)) {
+    throw InputError(source, fmt::format("\"{}\" must be a whole number from {} to {}, got {}", key, lo, hi,
+                                         j.at(key).dump()));
+  }
+  return static_cast<int>(x);
+}
+
+// get<std::uint64_t>() threw json::type_error on a string and wrapped -1 to 2^64 − 1.
+std::uint64_t seed_value(const nlohmann::json& j, const char* key, const std::string& source) {
+  if (!j.at(key).is_number_unsigned()) {
+    throw InputError(source, std::string("\"") + key + "\" must be a non-negative integer, got " + j.at(key).dump());
+  }
+  return j.at(key).get<std::uint64_t>();
+}
+
+// e.value(key, default) threw json::type_error when the key held a non-string.
+std::string text_value(const nlohmann::json& j, const char* key, std::string fallback, const std::string& source) {
+  if (!j.contains(key)) return fallback;
+  if (!j.at(key).is_string()) throw InputError(source, std::string("\"") + key + "\" must be a string");
+  return j.at(key).get<std::string>();
 }
 
 std::vector<Region> parse_regions(const nlohmann::json& j, const std::string& source) {
@@ -68,19 +96,11 @@ void apply_parameters(const nlohmann::json& j, SimulationParameters& p, const st
   if (j.contains("init_rot")) p.initial.rotation_deg = non_negative(j, "init_rot", source);
   if (j.contains("delta")) p.perturbation.delta_mm = non_negative(j, "delta", source);
   if (j.contains("theta")) p.perturbation.theta_deg = non_negative(j, "theta", source);
-  if (j.contains("mc")) {
-    const double mc = number(j, "mc", source);
-    if (mc < 1 || mc != std::floor(mc)) throw InputError(source, "\"mc\" must be a whole number ≥ 1");
-    p.monte_carlo = static_cast<int>(mc);
-  }
-  if (j.contains("seed")) {
-    if (!j.at("seed").is_number_unsigned()) throw InputError(source, "\"seed\" must be a non-negative integer");
-    p.seed = j.at("seed").get<std::uint64_t>();
-  }
+  constexpr double kMaxInt = std::numeric_limits<int>::max();
+  if (j.contains("mc")) p.monte_carlo = whole_number(j, "mc", 1, kMaxInt, source);
+  if (j.contains("seed")) p.seed = seed_value(j, "seed", source);
   if (j.contains("icp_max_iterations")) {
-    const double n = number(j, "icp_max_iterations", source);
-    if (n < 1) throw InputError(source, "\"icp_max_iterations\" must be ≥ 1");
-    p.criteria.max_iterations = static_cast<int>(n);
+    p.criteria.max_iterations = whole_number(j, "icp_max_iterations", 1, kMaxInt, source);
   }
   if (j.contains("icp_rms_change")) p.criteria.rms_change_mm = non_negative(j, "icp_rms_change", source);
   if (j.contains("accelerate")) {
@@ -119,7 +139,7 @@ StudyConfig parse_study_config(const nlohmann::json& j, const std::filesystem::p
   std::uint64_t pattern_seed = 1;
   if (j.contains("defaults")) {
     apply_parameters(j.at("defaults"), defaults, source + ": defaults");
-    if (j.at("defaults").contains("pattern_seed")) pattern_seed = j.at("defaults").at("pattern_seed").get<std::uint64_t>();
+    if (j.at("defaults").contains("pattern_seed")) pattern_seed = seed_value(j.at("defaults"), "pattern_seed", source + ": defaults");
   }
   if (!j.contains("experiments") || !j.at("experiments").is_array() || j.at("experiments").empty()) {
     throw InputError(source, "\"experiments\" must be a non-empty list");
@@ -132,8 +152,8 @@ StudyConfig parse_study_config(const nlohmann::json& j, const std::filesystem::p
     StudyExperiment x;
     x.parameters = defaults;
     x.pattern_seed = pattern_seed;
-    x.group = e.value("group", std::string("study"));
-    x.name = e.value("name", "experiment " + std::to_string(index));
+    x.group = text_value(e, "group", "study", where);
+    x.name = text_value(e, "name", "experiment " + std::to_string(index), where);
     if (e.contains("pattern")) {
       if (!e.at("pattern").is_string()) throw InputError(where, "\"pattern\" must be a path");
       const std::filesystem::path p = e.at("pattern").get<std::string>();
@@ -141,17 +161,19 @@ StudyConfig parse_study_config(const nlohmann::json& j, const std::filesystem::p
     } else {
       if (!e.contains("regions")) throw InputError(where, "needs \"pattern\" or \"regions\"");
       x.regions = parse_regions(e.at("regions"), where);
-      if (e.contains("points")) {
-        const double n = number(e, "points", where);
-        if (n < 3 || n != std::floor(n)) throw InputError(where, "\"points\" must be a whole number ≥ 3");
-        x.points = static_cast<int>(n);
-      }
-      if (e.contains("pattern_seed")) x.pattern_seed = e.at("pattern_seed").get<std::uint64_t>();
+      // At most 10^6 points: the pattern is generated with that many samples on the femur.
+      if (e.contains("points")) x.points = whole_number(e, "points", 3, 1e6, where);
+      if (e.contains("pattern_seed")) x.pattern_seed = seed_value(e, "pattern_seed", where);
     }
     apply_parameters(e, x.parameters, where);
     c.experiments.push_back(std::move(x));
   }
   return c;
+}
+
+StudyConfig parse_study_config_text(const std::string& text, const std::filesystem::path& base,
+                                    const std::string& source) {
+  return parse_study_config(parse_json_input(text, source), base, source);
 }
 
 nlohmann::json parameters_to_json(const SimulationParameters& p) {

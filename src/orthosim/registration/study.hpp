@@ -38,6 +38,11 @@ struct StudyConfig {
 StudyConfig parse_study_config(const nlohmann::json& json, const std::filesystem::path& base_dir,
                                const std::string& source);
 
+/// The same from the config file's bytes, as `orthosim register study` reads it: parse_json_input
+/// (syntax errors, numbers beyond double and duplicate keys are InputErrors), then the above.
+StudyConfig parse_study_config_text(const std::string& text, const std::filesystem::path& base_dir,
+                                    const std::string& source);
+
 /// Applies the keys of `json` that name simulation parameters (point_variation, human,
 /// segmentation, tracking, init_trans, init_rot, delta, theta, mc, seed, icp_max_iterations,
 /// icp_rms_change, accelerate) to `parameters`.
