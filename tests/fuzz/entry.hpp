@@ -4,6 +4,7 @@
 // bytes go through the parser the CLI uses; the only acceptable outcomes are a parsed result or
 // an orthosim::Error. Anything else (another exception, a crash, a sanitizer report, a broken
 // invariant below, which aborts) is a bug.
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -13,18 +14,26 @@
 #include <nlohmann/json.hpp>
 
 #include "orthosim/anatomy/landmarks.hpp"
+#include "orthosim/calibration/pivot.hpp"
+#include "orthosim/calibration/session.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 #include "orthosim/core/transform.hpp"
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/io.hpp"
 #include "orthosim/mesh/measures.hpp"
 #include "orthosim/mesh/weld.hpp"
+#include "orthosim/registration/study.hpp"
+#include "orthosim/rom/playback.hpp"
 
 namespace orthosim::fuzz {
 
 /// The targets, named as their corpus folders tests/fuzz/corpus/<name>/.
 inline const std::vector<std::string>& target_names() {
-  static const std::vector<std::string> names = {"stl", "obj", "ply", "vtp", "markups", "landmarks_csv", "pose"};
+  static const std::vector<std::string> names = {"stl",   "obj",           "ply",        "vtp",
+                                                  "markups", "landmarks_csv", "pose",       "us_session",
+                                                  "us_session_csv", "study",  "pivot_poses", "tracking_csv",
+                                                  "playback_registration"};
   return names;
 }
 
@@ -67,6 +76,25 @@ inline void exercise_mesh(const mesh::TriangleMesh& m, mesh::MeshFormat format) 
   }
 }
 
+/// After a successful session parse: what `orthosim calibrate us` does next (echo detection on
+/// every A-line, eq. 3-1, the LM calibration) must end in a result or an orthosim::Error, a
+/// calibrated offset must be finite, and the session must survive its own JSON form.
+inline void exercise_us_session(const calibration::UsSession& s) {
+  using namespace orthosim::calibration;
+  const std::vector<FrameMeasurement> measured = measure_frames(s, s.speed_of_sound_m_per_s);
+  if (measured.size() != s.frames.size()) invariant_broken("measure_frames lost frames");
+  const std::string text = us_session_to_json(s).dump();
+  const UsSession back = parse_us_session_json(parse_json_input(text, "roundtrip.json"), "roundtrip.json");
+  if (back.frames.size() != s.frames.size()) invariant_broken("session JSON round trip changed the frame count");
+  SessionCalibrationOptions options;
+  options.max_iterations = 50;  // the fuzzer's time goes to parsing, not to LM iterations
+  try {
+    const SessionCalibration c = calibrate_session(s, options);
+    if (!c.calibration.offset_mm.allFinite()) invariant_broken("calibrated offset is not finite");
+  } catch (const Error&) {
+  }
+}
+
 /// Feeds `bytes` to the parser of `target`. Returns on success or orthosim::Error.
 inline void run_target(std::string_view target, std::string_view bytes) {
   try {
@@ -97,6 +125,37 @@ inline void run_target(std::string_view target, std::string_view bytes) {
       } else {
         (void)parse_matrix4_csv_row(std::string(bytes), "fuzz.csv");
       }
+    } else if (target == "us_session" || target == "us_session_csv") {
+      // The source's extension chooses the form, as for `orthosim calibrate us --session`.
+      const bool csv = target == "us_session_csv";
+      const auto s = calibration::parse_us_session(std::string(bytes), csv ? "fuzz.csv" : "fuzz.json");
+      if (csv && s.frames.empty()) invariant_broken("CSV session parsed to no frames");
+      exercise_us_session(s);
+    } else if (target == "study") {
+      const auto c = registration::parse_study_config_text(std::string(bytes), "/fuzz", "fuzz.json");
+      if (c.experiments.empty()) invariant_broken("study parsed to no experiments");
+      for (const auto& e : c.experiments) {
+        if (e.parameters.monte_carlo < 1) invariant_broken("study experiment with mc < 1");
+        if (!e.pattern_file && (e.points < 3 || e.regions.empty())) invariant_broken("study pattern without points");
+      }
+    } else if (target == "pivot_poses") {
+      // As `orthosim calibrate pivot`: read the poses, then calibrate.
+      const auto poses = calibration::parse_pivot_poses_csv(std::string(bytes), "fuzz.csv");
+      if (poses.empty()) invariant_broken("pivot poses parsed to none");
+      calibration::PivotCalibrationOptions options;
+      options.source = "fuzz.csv";
+      const auto r = calibration::calibrate_pivot(poses, options);
+      if (!r.tip_marker_mm.allFinite() || !r.pivot_camera_mm.allFinite()) invariant_broken("pivot result is not finite");
+    } else if (target == "tracking_csv") {
+      const auto frames = rom::parse_tracking_csv(std::string(bytes), "fuzz.csv");
+      if (frames.empty()) invariant_broken("tracking CSV parsed to no frames");
+      for (const auto& f : frames) {
+        if (!f.camera_from_pelvis_tracker.matrix().allFinite() || !f.camera_from_femur_tracker.matrix().allFinite()) {
+          invariant_broken("tracked pose is not finite");
+        }
+      }
+    } else if (target == "playback_registration") {
+      (void)rom::parse_registration_json(std::string(bytes), "fuzz.json");
     } else {
       invariant_broken("unknown fuzz target");
     }
