@@ -14,6 +14,7 @@
 #include "orthosim/anatomy/landmarks.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 #include "orthosim/core/provenance.hpp"
 #include "orthosim/mesh/io.hpp"
 #include "orthosim/registration/femur_regions.hpp"
@@ -297,8 +298,10 @@ void add_study(CLI::App& group) {
   cmd->add_option("--config", *config, "study JSON (see examples/chapter4.json)")->required();
   cmd->add_option("--out", *out, "output directory")->required();
   cmd->callback([=]() {
-    // The library's text entry point, which the fuzz target `study` calls too (issue 10).
-    const auto study = registration::parse_study_config_text(read_file(*config), fs::path(*config).parent_path(), *config);
+    // The two steps of registration::parse_study_config_text, which the fuzz target `study`
+    // calls (issue 10); the document itself is kept for the provenance head below.
+    const nlohmann::json j = parse_json_input(read_file(*config), *config);
+    const auto study = registration::parse_study_config(j, fs::path(*config).parent_path(), *config);
     const Model m = load_model(study.model, study.landmarks);
     const auto surface = make_surface(m, study.roi_z);
     nlohmann::json target_info;
