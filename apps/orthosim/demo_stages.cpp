@@ -1,9 +1,12 @@
-// The demo's six stages (issue "The main job"), each a sequence of the public subcommands.
+// The demo's stages (issue "The main job"), each a sequence of the public subcommands.
+#include <cmath>
+
 #include <fmt/format.h>
 
 #include "demo_stages.hpp"
 #include "embedded_examples.hpp"
 #include "orthosim/core/atomic_file.hpp"
+#include "orthosim/core/error.hpp"
 #include "orthosim/core/provenance.hpp"
 
 namespace orthosim::cli {
@@ -40,6 +43,35 @@ nlohmann::json stage_rom(DemoRun& run) {
     run.run(args);
     result[variant] = run.read_json("rom/" + variant + "/rom.json");
   }
+  return result;
+}
+
+// The surgical plan (§5.2, Figs. 5-14..5-17): the bone to remove from the cam femur so that it
+// reaches the healthy femur's ir90, verified by re-simulating all six movements. The full demo
+// also runs the dissertation's seed method on the same target for comparison.
+nlohmann::json stage_resection(DemoRun& run) {
+  const nlohmann::json healthy = run.read_json("rom/healthy/rom.json");
+  double target = 0;
+  for (const auto& m : healthy["motions"])
+    if (m["name"] == "ir90") target = m["rom_deg"].get<double>();
+  if (!(target > 0)) throw ComputationError("demo: the healthy hip's ir90 is missing from rom/healthy/rom.json");
+  const std::string dir = "phantoms/cam";
+  const std::string target_arg = fmt::format("ir90:{:.2f}", std::floor(target * 100) / 100);
+  nlohmann::json result = nlohmann::json::object();
+  std::vector<std::string> methods = {"volume"};
+  if (!run.quick()) methods.push_back("seed");
+  for (const auto& method : methods) {
+    const std::string out = method == "volume" ? "resection" : "resection/seed_method";
+    run.run({"resect", "--pelvis", run.path(dir + "/pelvis_prepared.stl"), "--femur", run.path(dir + "/femur_prepared.stl"),
+             "--landmarks", run.path(dir + "/landmarks.mrk.json"), "--target", target_arg, "--method", method, "--out",
+             run.path(out), "--quiet"});
+    const nlohmann::json plan = run.read_json(out + "/resection.json");
+    result[method] = {{"target", target_arg}, {"total_volume_mm3", plan["total_volume_mm3"]},
+                      {"regions", plan["regions"].size()}, {"closed_loop", plan["closed_loop"]},
+                      {"alpha_deg", plan["alpha_deg"]}, {"neck_area_mm2", plan["neck_area_mm2"]},
+                      {"timing_ms", plan["timing_ms"]}};
+  }
+  result["healthy_ir90_deg"] = target;
   return result;
 }
 
@@ -95,8 +127,8 @@ void run_demo_stages(DemoRun& run) {
             [&] { return stage_phantoms(run); });
   run.stage("rom", "range of motion of the healthy and cam hips (Table 5-5), ROM map of the cam hip",
             [&] { return stage_rom(run); });
-  // No resection stage yet: on the full cam phantom, `orthosim resect --target ir90:<healthy>`
-  // exhausted memory (> 20 GB) in testing; it joins the demo when issue 6 bounds it.
+  run.stage("resection", "resect the cam femur to the healthy hip's ir90 and verify by re-simulation (Figs. 5-14..5-17)",
+            [&] { return stage_resection(run); });
   run.stage("registration", "chapter-4 registration study on the healthy femur",
             [&] { return stage_registration(run); });
   run.stage("calibration", "simulated A-mode ultrasound calibration: 5 sessions (Tables 3-2, 3-3)",

@@ -1,8 +1,13 @@
 // orthosim command-line entry point: builds the CLI11 tree from the registered subcommands and
 // maps errors to exit codes (DESIGN.md, Conventions: Errors): 2 for bad input, 1 for failures.
 #include <algorithm>
+#include <cstdlib>
 #include <iostream>
 #include <map>
+#include <memory>
+#include <string>
+
+#include <tbb/global_control.h>
 
 #include "command.hpp"
 #include "orthosim/core/error.hpp"
@@ -47,6 +52,30 @@ int main(int argc, char** argv) {
   app.name("orthosim");
   app.set_version_flag("--version", std::string("orthosim ") + orthosim::kVersion);
   app.require_subcommand(1);
+  // Worker threads: results never depend on them (every random stream is per task, reductions
+  // are ordered), so this only trades speed for cores; tests run 1 vs 2 to prove it. The
+  // environment variable carries the choice to the demo's child processes.
+  static std::unique_ptr<tbb::global_control> thread_limit;
+  auto limit_threads = [](int n) {
+    if (n < 1) throw CLI::ValidationError("--threads", "must be at least 1");
+    thread_limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                         static_cast<std::size_t>(n));
+    setenv("ORTHOSIM_THREADS", std::to_string(n).c_str(), 1);
+  };
+  app.add_option_function<int>("--threads", limit_threads,
+                               "Worker threads (default: every core, or $ORTHOSIM_THREADS)")
+      ->trigger_on_parse();
+  if (const char* env = std::getenv("ORTHOSIM_THREADS")) {
+    try {
+      std::size_t used = 0;
+      const int n = std::stoi(env, &used);
+      if (env[used] != '\0') throw std::invalid_argument(env);
+      limit_threads(n);
+    } catch (const std::exception&) {
+      std::cerr << "orthosim: error: ORTHOSIM_THREADS='" << env << "' is not a positive whole number\n";
+      return 2;
+    }
+  }
   orthosim::cli::register_all(app);
   try {
     app.parse(argc, argv);

@@ -38,10 +38,18 @@ TEST_F(DemoEndToEnd, RunsEveryStageAndWritesSummaryAndReport) {
   EXPECT_EQ(summary["schema"], "orthosim.summary/1");
   std::vector<std::string> stages;
   for (const auto& t : summary["timing_s"]) stages.push_back(t["stage"]);
-  for (const char* expected : {"phantoms", "rom", "registration", "calibration", "verification"}) {
+  for (const char* expected : {"phantoms", "rom", "resection", "registration", "calibration", "verification"}) {
     EXPECT_NE(std::find(stages.begin(), stages.end(), expected), stages.end()) << "missing stage " << expected;
   }
   EXPECT_TRUE(fs::exists(dir() / "report.html"));
+  // The resection restores the healthy hip's ir90 on the cam hip (closed loop, issue 6).
+  const auto& resection = summary["stages"]["resection"]["volume"];
+  ASSERT_TRUE(resection.is_object()) << summary["stages"]["resection"].dump();
+  EXPECT_GT(resection["total_volume_mm3"].get<double>(), 10.0);
+  const auto& ir90 = resection["closed_loop"][0];
+  EXPECT_EQ(ir90["motion"], "ir90");
+  EXPECT_GE(ir90["after_deg"].get<double>(), ir90["target_deg"].get<double>() - 0.5);
+  EXPECT_LT(ir90["before_deg"].get<double>(), ir90["target_deg"].get<double>() - 5.0);
   // One progress line per stage start and end on stderr.
   for (const auto& s : stages) EXPECT_NE(result_->err.find("] " + s + ":"), std::string::npos) << s;
   // Nothing of the staging directory is left beside the output.
@@ -71,6 +79,12 @@ TEST_F(DemoEndToEnd, ReportOpensInChromiumWithA3DViewAndTheSummaryNumbers) {
     const std::string shown = report::format_number(motion["rom_deg"].get<double>());
     EXPECT_NE(dom.find("<td>" + shown + "</td>"), std::string::npos) << motion["name"] << " " << shown;
   }
+  const std::string volume =
+      report::format_number(summary["stages"]["resection"]["volume"]["total_volume_mm3"].get<double>());
+  EXPECT_NE(dom.find(volume + " mm³"), std::string::npos) << "resection volume " << volume;
+  // Generated inputs are one section, not one per file.
+  EXPECT_NE(dom.find("Generated inputs"), std::string::npos);
+  EXPECT_EQ(dom.find("session_1.json (orthosim.us_session"), std::string::npos);
   const std::string rms_after = report::format_number(summary["stages"]["calibration"]["rms_after_mm"].get<double>());
   EXPECT_NE(dom.find(rms_after), std::string::npos) << rms_after;
   // A screenshot for people, kept beside the build.

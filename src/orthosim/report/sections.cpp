@@ -420,7 +420,8 @@ Section resection_section(OutputDocument& doc, const fs::path& root, ReportConte
   std::string html = html_paragraph(fmt::format(
       "Method: {}. Total resection volume {} mm³ in {} region(s).", j.value("method", "?"),
       format_number(number(j, "total_volume_mm3")), j.value("regions", nlohmann::json::array()).size()));
-  if (j.contains("message") && j["message"].is_string()) html += html_paragraph(j["message"].get<std::string>());
+  for (const auto& m : j.value("messages", nlohmann::json::array()))
+    if (m.is_string()) html += html_paragraph(m.get<std::string>());
   std::vector<std::vector<std::string>> regions;
   int k = 1;
   for (const auto& r : j.value("regions", nlohmann::json::array())) {
@@ -444,6 +445,11 @@ Section resection_section(OutputDocument& doc, const fs::path& root, ReportConte
                         format_number(number(j[key], "before")), format_number(number(j[key], "after"))});
     }
   }
+  if (j.contains("alpha_at_resection_deg") && j["alpha_at_resection_deg"].is_object()) {
+    const auto& a = j["alpha_at_resection_deg"];
+    safety.push_back({fmt::format("alpha angle at {} o'clock (deg)", a.value("clock", "?")),
+                      format_number(number(a, "before")), format_number(number(a, "after"))});
+  }
   if (!safety.empty()) html += html_table({"", "before", "after"}, safety, "resection-safety");
   if (context.include_3d) {
     const fs::path dir = (root / doc.relative_path).parent_path();
@@ -452,13 +458,45 @@ Section resection_section(OutputDocument& doc, const fs::path& root, ReportConte
     if (femur && volume && !volume->triangles.empty()) {
       ++context.viewers;
       html += "<h3>Resection volume on the femur</h3>" +
-              viewer_figure("resection-view", "Resected femur (blue) and the bone to remove (red), femur coordinates",
+              viewer_figure(j.value("method", "volume") == "volume" ? "resection-view" : "resection-view-" + j.value("method", ""),
+                            "Resected femur (blue) and the bone to remove (red), femur coordinates",
                             {{"resected femur", &*femur, Eigen::Isometry3d::Identity(), {0.55f, 0.72f, 0.92f, 1.0f}},
                              {"resection volume", &*volume, Eigen::Isometry3d::Identity(), {0.9f, 0.2f, 0.15f, 1.0f}}},
                             {});
     }
   }
-  return {"resection", "Resection plan, verified by re-simulation", html + from_file(doc)};
+  // Two plans (the demo runs both methods) need two anchors.
+  const std::string method = j.value("method", "volume");
+  return {method == "volume" ? "resection" : "resection-" + method,
+          method == "volume" ? "Resection plan, verified by re-simulation"
+                             : "Resection plan (" + method + " method), verified by re-simulation",
+          html + from_file(doc)};
+}
+
+// The generated inputs of a run (phantoms, simulated ultrasound sessions): one table with their
+// defining parameters instead of a section per file; each full document folds out below it.
+Section inputs_section(const std::vector<OutputDocument*>& docs) {
+  std::vector<std::vector<std::string>> rows;
+  std::string details;
+  for (auto* doc : docs) {
+    doc->used = true;
+    const auto& j = doc->json;
+    std::string what;
+    if (doc->schema.rfind("orthosim.phantom", 0) == 0 && j.contains("parameters")) {
+      const auto& p = j["parameters"];
+      what = fmt::format("{} {} hip phantom, head radius {} mm, alpha {}°", p.value("side", "?"), p.value("variant", "?"),
+                         format_number(number(p, "head_radius_mm")), format_number(number(p, "alpha_deg")));
+    } else if (doc->schema.rfind("orthosim.us_session", 0) == 0) {
+      what = fmt::format("simulated A-mode session: {} frames, sphere radius {} mm, speed of sound {} m/s",
+                         j.value("frames", nlohmann::json::array()).size(), format_number(number(j, "sphere_radius_mm")),
+                         format_number(number(j, "speed_of_sound_m_per_s")));
+    }
+    const std::string seed = j.contains("seed") && j["seed"].is_number_unsigned() ? std::to_string(j["seed"].get<std::uint64_t>()) : "—";
+    rows.push_back({doc->relative_path, doc->schema, what, seed});
+    details += "<details><summary>" + escape_xml(doc->relative_path) + "</summary>" + json_to_html(j) + "</details>";
+  }
+  return {"inputs", "Generated inputs (phantoms, simulated sessions)",
+          html_table({"file", "schema", "what", "seed"}, rows, "inputs") + details};
 }
 
 }  // namespace
@@ -471,6 +509,10 @@ std::vector<Section> render_sections(OutputSet& outputs, ReportContext& context)
   for (auto* doc : outputs.with_schema("orthosim.register_study")) sections.push_back(registration_section(*doc));
   for (auto* doc : outputs.with_schema("orthosim.us_calibration")) sections.push_back(calibration_section(*doc));
   if (!outputs.with_schema("orthosim.verify_impingement").empty()) sections.push_back(verification_section(outputs));
+  std::vector<OutputDocument*> inputs;
+  for (auto* doc : outputs.with_schema("orthosim.phantom")) inputs.push_back(doc);
+  for (auto* doc : outputs.with_schema("orthosim.us_session")) inputs.push_back(doc);
+  if (!inputs.empty()) sections.push_back(inputs_section(inputs));
   for (auto& doc : outputs.documents) {
     if (doc.used) continue;
     doc.used = true;
