@@ -1,9 +1,14 @@
 #include "orthosim/spatial/point_mesh_query.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <thread>
 #include <cmath>
+#include <mutex>
 #include <numeric>
 #include <string>
+#include <utility>
+
 
 #include "orthosim/core/error.hpp"
 
@@ -21,10 +26,65 @@ inline double box_distance2(const double* lo, const double* hi, const Eigen::Vec
   }
   return d2;
 }
+
+// Largest float not above x (a lower bound stays a lower bound when stored as float).
+inline float float_below(double x) {
+  float f = static_cast<float>(x);
+  if (static_cast<double>(f) > x) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
+  return f;
+}
 }  // namespace
 
+// The candidate grid: a dense array of cells over the bounding box grown by the band, each
+// cell's list built the first time a query lands in it (only the cells ICP's points visit are
+// ever built). Cell (i, j, k) is the box origin + cell·[i, i+1]×[j, j+1]×[k, k+1] at index
+// (k·n1 + j)·n0 + i. A list depends only on its cell, never on which query or thread built it,
+// so answers do not depend on the order of queries or on the thread count.
+struct PointMeshQuery::GridEntry {
+  std::int32_t slot;
+  float lower;  ///< distance from the cell's centre to the triangle, rounded down
+};
+
+struct PointMeshQuery::Grid {
+  using Entry = GridEntry;
+  struct Cell {
+    std::atomic<const Entry*> entries{nullptr};  ///< nullptr: not built; else a tag or the list
+    std::uint32_t count = 0;                      ///< written before `entries` is published
+  };
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  double cell = 1, inv_cell = 1;
+  double half_diagonal = 0;  ///< |x − centre| ≤ this inside a cell
+  double band = 0;
+  double slack = 0;  ///< absorbs rounding in the pruning tests (mm)
+  std::int64_t n[3] = {0, 0, 0};
+  std::unique_ptr<Cell[]> cells;
+  mutable std::atomic<std::size_t> listed{0}, entries{0};
+
+  static const Entry* building() {
+    static const Entry tag{};
+    return &tag;
+  }
+  static const Entry* outside() {
+    static const Entry tag{};
+    return &tag;
+  }
+  ~Grid() {
+    const std::size_t total = static_cast<std::size_t>(n[0] * n[1] * n[2]);
+    for (std::size_t c = 0; c < total && cells; ++c) {
+      const Entry* e = cells[c].entries.load(std::memory_order_relaxed);
+      if (e != nullptr && e != building() && e != outside()) delete[] e;
+    }
+  }
+};
+
+struct PointMeshQuery::GridState {
+  std::once_flag once;
+  std::unique_ptr<Grid> grid;
+};
+
 PointMeshQuery::PointMeshQuery(const mesh::TriangleMesh& mesh, std::span<const std::int32_t> triangles,
-                               const PointMeshQueryOptions& options, const std::string& source) {
+                               const PointMeshQueryOptions& options, const std::string& source)
+    : options_(options), grid_state_(std::make_shared<GridState>()) {
   std::vector<std::int32_t> selected;
   if (triangles.empty()) {
     selected.resize(mesh.triangle_count());
@@ -187,6 +247,184 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, Neighbou
     cache.radius = -1;
   }
   return r;
+}
+
+void PointMeshQuery::prepare_grid() const { (void)grid(); }
+
+const PointMeshQuery::Grid& PointMeshQuery::grid() const {
+  std::call_once(grid_state_->once, [&] { grid_state_->grid = build_grid(); });
+  return *grid_state_->grid;
+}
+
+CandidateGridStats PointMeshQuery::grid_stats() const {
+  const Grid& g = grid();
+  CandidateGridStats s;
+  s.cell_mm = g.cell;
+  s.cells = static_cast<std::size_t>(g.n[0] * g.n[1] * g.n[2]);
+  s.listed_cells = g.listed.load();
+  s.entries = g.entries.load();
+  return s;
+}
+
+std::unique_ptr<PointMeshQuery::Grid> PointMeshQuery::build_grid() const {
+  auto g = std::make_unique<Grid>();
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d hi = -lo;
+  double edge_sum = 0;
+  for (const Corners& c : corners_) {
+    lo = lo.cwiseMin(c.a).cwiseMin(c.b).cwiseMin(c.c);
+    hi = hi.cwiseMax(c.a).cwiseMax(c.b).cwiseMax(c.c);
+    edge_sum += (c.b - c.a).norm() + (c.c - c.b).norm() + (c.a - c.c).norm();
+  }
+  const double band = std::max(0.0, options_.grid_band_mm);
+  double cell = options_.grid_cell_mm > 0 ? options_.grid_cell_mm : edge_sum / (3.0 * static_cast<double>(corners_.size()));
+  const double size = std::max((hi - lo).maxCoeff(), 1e-9);
+  if (!std::isfinite(cell) || !(cell > 1e-4 * size)) cell = std::max(1e-4 * size, 1e-6);
+  const std::size_t max_cells = std::max<std::size_t>(options_.grid_max_cells, 1);
+  for (;;) {
+    const double pad = band + cell;
+    g->origin = lo - Eigen::Vector3d::Constant(pad);
+    double total = 1;
+    for (int k = 0; k < 3; ++k) {
+      g->n[k] = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil((hi[k] - lo[k] + 2 * pad) / cell)));
+      total *= static_cast<double>(g->n[k]);
+    }
+    if (total <= static_cast<double>(max_cells)) break;
+    cell *= 1.25;
+  }
+  g->cell = cell;
+  g->inv_cell = 1.0 / cell;
+  g->half_diagonal = 0.5 * std::sqrt(3.0) * cell;
+  g->band = band;
+  const double scale = std::max(lo.cwiseAbs().maxCoeff(), hi.cwiseAbs().maxCoeff()) + size;
+  g->slack = 1e-9 * (1.0 + scale);
+  g->cells = std::make_unique<Grid::Cell[]>(static_cast<std::size_t>(g->n[0] * g->n[1] * g->n[2]));
+  return g;
+}
+
+// The list of cell (i, j, k) with centre c. d_c = distance from c to the surface; every point
+// x of the cell is within U = min(d_c + h, max over the cell's corners of the distance to c's
+// closest triangle) of the surface (the distance to one triangle is convex, so its maximum
+// over the box is at a corner). The triangle T closest to x is then within U of x, hence
+//   |c − T| ≤ U + h   and   distance(box(T), cell) ≤ U,
+// and every triangle passing both tests is listed — the list holds every possible answer,
+// sorted by |c − T| (ties by slot). Cells whose centre is farther than the band get no list.
+const PointMeshQuery::Grid::Entry* PointMeshQuery::build_cell(const Grid& g, const Eigen::Vector3d& centre,
+                                                             std::uint32_t& count) const {
+  count = 0;
+  const MeshPointResult nearest = search(centre, MeshPointResult{}, -1);
+  const double dc = std::sqrt(nearest.squared_distance);
+  if (!(dc <= g.band)) return Grid::outside();
+  const double h = g.half_diagonal;
+  const Corners& tc = corners_[static_cast<std::size_t>(slot_of_triangle_[static_cast<std::size_t>(nearest.triangle)])];
+  double corner_max2 = 0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const Eigen::Vector3d q =
+        centre + 0.5 * g.cell * Eigen::Vector3d(corner & 1 ? 1 : -1, corner & 2 ? 1 : -1, corner & 4 ? 1 : -1);
+    corner_max2 = std::max(corner_max2, geometry::closest_point_on_triangle(q, tc.a, tc.b, tc.c).squared_distance);
+  }
+  const double u = std::min(dc + h, std::sqrt(corner_max2)) + g.slack;
+  const double radius = u + h + g.slack;
+  const double radius2 = radius * radius;
+  const Eigen::Vector3d blo = centre - Eigen::Vector3d::Constant(0.5 * g.cell);
+  const Eigen::Vector3d bhi = centre + Eigen::Vector3d::Constant(0.5 * g.cell);
+  thread_local std::vector<std::pair<double, std::int32_t>> found;
+  found.clear();
+  std::int32_t stack[128];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const Node& node = nodes_[static_cast<std::size_t>(stack[--top])];
+    if (box_distance2(node.lo, node.hi, centre) > radius2) continue;
+    if (node.count == 0) {
+      stack[top++] = node.first;
+      stack[top++] = node.first + 1;
+      continue;
+    }
+    for (std::int32_t s = node.first; s < node.first + node.count; ++s) {
+      const Corners& t = corners_[static_cast<std::size_t>(s)];
+      // Box of the triangle against the cell's box first (cheap), then the exact distance.
+      const Eigen::Vector3d tlo = t.a.cwiseMin(t.b).cwiseMin(t.c);
+      const Eigen::Vector3d thi = t.a.cwiseMax(t.b).cwiseMax(t.c);
+      const Eigen::Vector3d gap = (tlo - bhi).cwiseMax(blo - thi).cwiseMax(0.0);
+      if (gap.squaredNorm() > u * u) continue;
+      const double d2 = geometry::closest_point_on_triangle(centre, t.a, t.b, t.c).squared_distance;
+      if (d2 > radius2) continue;
+      found.emplace_back(std::sqrt(d2), s);
+    }
+  }
+  std::sort(found.begin(), found.end());
+  auto* list = new Grid::Entry[found.size()];
+  for (std::size_t k = 0; k < found.size(); ++k) list[k] = {found[k].second, float_below(found[k].first)};
+  count = static_cast<std::uint32_t>(found.size());
+  return list;
+}
+
+MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std::int32_t hint) const {
+  const Grid& g = grid();
+  std::int64_t idx[3];
+  for (int k = 0; k < 3; ++k) {
+    const double f = (p[k] - g.origin[k]) * g.inv_cell;
+    // (also false for NaN)
+    if (!(f >= 0.0 && f < static_cast<double>(g.n[k]))) return closest_point(p, hint);
+    idx[k] = static_cast<std::int64_t>(f);
+  }
+  const Eigen::Vector3d centre(g.origin.x() + (static_cast<double>(idx[0]) + 0.5) * g.cell,
+                               g.origin.y() + (static_cast<double>(idx[1]) + 0.5) * g.cell,
+                               g.origin.z() + (static_cast<double>(idx[2]) + 0.5) * g.cell);
+  Grid::Cell& cell = g.cells[static_cast<std::size_t>((idx[2] * g.n[1] + idx[1]) * g.n[0] + idx[0])];
+  const Grid::Entry* list = cell.entries.load(std::memory_order_acquire);
+  if (list == nullptr) {
+    // A point this far from the surface puts the centre beyond the band (d_c ≥ d(p) − h): the
+    // cell is outside without a search of its own, and the point's answer is the hierarchy's.
+    const MeshPointResult direct = closest_point(p, hint);
+    if (std::sqrt(direct.squared_distance) > g.band + g.half_diagonal + g.slack) {
+      const Grid::Entry* expected = nullptr;
+      cell.entries.compare_exchange_strong(expected, Grid::outside(), std::memory_order_acq_rel);
+      return direct;
+    }
+    const Grid::Entry* expected = nullptr;
+    if (cell.entries.compare_exchange_strong(expected, Grid::building(), std::memory_order_acq_rel)) {
+      std::uint32_t count = 0;
+      list = build_cell(g, centre, count);
+      cell.count = count;
+      cell.entries.store(list, std::memory_order_release);
+      if (list != Grid::outside()) {
+        g.listed.fetch_add(1, std::memory_order_relaxed);
+        g.entries.fetch_add(count, std::memory_order_relaxed);
+      }
+    } else {
+      list = expected;
+    }
+  }
+  // Another thread is building this cell: wait for it (a few µs), so that the answer is the
+  // grid's whichever thread got here first.
+  while (list == Grid::building()) {
+    std::this_thread::yield();
+    list = cell.entries.load(std::memory_order_acquire);
+  }
+  if (list == Grid::outside()) return closest_point(p, hint);
+  const std::uint32_t count = cell.count;
+  const double delta = (p - centre).norm();
+  MeshPointResult best;
+  double best_d = std::numeric_limits<double>::infinity();
+  std::int32_t best_slot = -1;
+  for (std::uint32_t e = 0; e < count; ++e) {
+    const Grid::Entry entry = list[e];
+    // |p − T| ≥ |c − T| − |p − c|: this triangle and every later one (sorted) are farther.
+    if (static_cast<double>(entry.lower) - delta > best_d + g.slack) break;
+    const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
+    const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
+    if (r.squared_distance < best.squared_distance) {
+      best.point = r.point;
+      best.squared_distance = r.squared_distance;
+      best.feature = r.feature;
+      best_slot = entry.slot;
+      best_d = std::sqrt(r.squared_distance);
+    }
+  }
+  best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];
+  return best;
 }
 
 void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vector<std::int32_t>& slots) const {

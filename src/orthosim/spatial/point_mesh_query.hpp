@@ -7,8 +7,19 @@
 // Voronoi-region method of Fig. 5-8A), not the nearest vertex.
 //
 // Queries are const and thread-safe; they allocate nothing.
+//
+// For the many queries of ICP (points within a few mm of the surface, 10^5–10^6 per study) the
+// query also keeps a candidate grid for closest_point_near: a uniform grid of cells over the
+// bounding box, where each cell whose centre lies within a band around the surface lists every
+// triangle that can be closest to some point of the cell, sorted by distance from the cell's
+// centre. A query tests the list in order and stops as soon as the triangle inequality rules
+// out the rest — a handful of exact triangle tests instead of a descent from the root. A
+// cell's list is built the first time a query lands in it (a study revisits the same few
+// thousand cells ~10^5 times) and depends only on the cell. Same answers as the hierarchy (up
+// to ties between equally close triangles).
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -43,6 +54,24 @@ struct NeighbourhoodCache {
 
 struct PointMeshQueryOptions {
   int leaf_size = 4;  ///< triangles per leaf at most
+  /// Candidate grid (closest_point_near): cell edge in mm; 0 = the triangles' mean edge length.
+  /// The cell grows if the grid over the bounding box would exceed `grid_max_cells`.
+  double grid_cell_mm = 0;
+  /// Cells whose centre lies within this distance of the surface get a candidate list (mm);
+  /// queries elsewhere fall back to the hierarchy. ICP's points spend almost every iteration
+  /// within the digitisation noise (σ ≈ 0.65 mm, eq. 4-1) of the surface. On the phantom
+  /// femur 1.0–2.0 mm measured within noise of each other (1.28–1.44 s CPU per CLI study),
+  /// 3 mm slower (far cells are visited too rarely to repay their lists).
+  double grid_band_mm = 1.5;
+  std::size_t grid_max_cells = std::size_t{1} << 21;  ///< 16 bytes each
+};
+
+/// What the candidate grid holds so far (for benchmarks and tests).
+struct CandidateGridStats {
+  double cell_mm = 0;
+  std::size_t cells = 0;         ///< cells of the dense grid over the bounding box
+  std::size_t listed_cells = 0;  ///< cells whose candidate list has been built (inside the band)
+  std::size_t entries = 0;       ///< triangles listed over those cells
 };
 
 class PointMeshQuery {
@@ -66,6 +95,17 @@ class PointMeshQuery {
   /// is how far beyond the current distance a rebuilt neighbourhood reaches (mm).
   MeshPointResult closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache, double margin = 1.0) const;
 
+  /// The same answer as closest_point(p, hint) (up to ties between equally close triangles),
+  /// through the candidate grid when `p` lies in a listed cell, else through the hierarchy.
+  /// The grid's frame is made on the first call and each cell's list on the first query in it
+  /// (thread-safe; shared by copies of this object); `hint` is used only by the fallback.
+  MeshPointResult closest_point_near(const Eigen::Vector3d& p, std::int32_t hint = -1) const;
+
+  /// Makes the candidate grid's frame (bounds, cell size, empty cells) if not made yet.
+  void prepare_grid() const;
+  /// Statistics of the candidate grid (makes its frame if needed).
+  CandidateGridStats grid_stats() const;
+
   std::size_t triangle_count() const { return corners_.size(); }
   std::size_t node_count() const { return nodes_.size(); }
   /// Whether mesh triangle `t` is part of this query (inside the region of interest).
@@ -86,6 +126,15 @@ class PointMeshQuery {
              int leaf_size);
   MeshPointResult search(const Eigen::Vector3d& p, MeshPointResult best, std::int32_t skip_slot) const;
   void collect(const Eigen::Vector3d& p, double radius2, std::vector<std::int32_t>& slots) const;
+  struct Grid;
+  struct GridState;
+  const Grid& grid() const;
+  std::unique_ptr<Grid> build_grid() const;
+  struct GridEntry;
+  const GridEntry* build_cell(const Grid& g, const Eigen::Vector3d& centre, std::uint32_t& count) const;
+
+  PointMeshQueryOptions options_;
+  std::shared_ptr<GridState> grid_state_;  ///< built lazily; immutable once built
 
   std::vector<Node> nodes_;
   std::vector<Corners> corners_;            ///< in leaf (slot) order
