@@ -153,6 +153,45 @@ TEST(Simulation, NeighbourhoodCacheGivesTheSameRegistrations) {
   }
 }
 
+TEST(Simulation, CandidateGridGivesTheSameRegistrations) {
+  // The grid is a speed switch: the closest points are exact either way (ties between equally
+  // close triangles may differ in the last bit, hence the tolerance).
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto pattern = cap_pattern(q, 30);
+  SimulationParameters p;
+  p.monte_carlo = 8;
+  p.perturbation.delta_mm = 10.0;  // starts beyond the grid's band: both paths are exercised
+  p.criteria.candidate_grid = false;
+  const auto plain = run_simulation(q, pattern, {}, p);
+  p.criteria.candidate_grid = true;
+  const auto gridded = run_simulation(q, pattern, {}, p);
+  for (std::size_t i = 0; i < plain.trials.size(); ++i) {
+    EXPECT_LT((plain.trials[i].transformation.matrix() - gridded.trials[i].transformation.matrix()).cwiseAbs().maxCoeff(),
+              1e-9);
+    EXPECT_NEAR(plain.trials[i].rms, gridded.trials[i].rms, 1e-12);
+    EXPECT_EQ(plain.trials[i].icp_iterations, gridded.trials[i].icp_iterations);
+  }
+}
+
+TEST(Icp, CandidateGridMatchesTheHierarchyIterationByIteration) {
+  // One registration with the iteration limit 1, 2, ... : the pose after every iteration agrees.
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto pattern = cap_pattern(q, 40);
+  const Eigen::Isometry3d start = rotation_about_axis(Vector3d(0.3, -0.2, 1.0).normalized(), deg_to_rad(4.0), Vector3d::Zero()) *
+                                  Eigen::Translation3d(1.5, -1.0, 0.8);
+  for (int limit = 1; limit <= 12; ++limit) {
+    IcpCriteria c;
+    c.max_iterations = limit;
+    c.candidate_grid = false;
+    const IcpResult a = icp(q, pattern, start, c);
+    c.candidate_grid = true;
+    const IcpResult b = icp(q, pattern, start, c);
+    EXPECT_EQ(a.iterations, b.iterations);
+    EXPECT_NEAR(a.rms, b.rms, 1e-12) << limit;
+    EXPECT_LT((a.transformation.matrix() - b.transformation.matrix()).cwiseAbs().maxCoeff(), 1e-10) << limit;
+  }
+}
+
 TEST(Simulation, NoiseRaisesRmsToTheCombinedNoiseLevel) {
   const spatial::PointMeshQuery q(sphere_mesh());
   const auto pattern = cap_pattern(q, 40);

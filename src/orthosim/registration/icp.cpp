@@ -52,7 +52,9 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
       const Eigen::Vector3d q = t * points[i];
       spatial::NeighbourhoodCache& cache = ws.neighbourhoods[i];
       const spatial::MeshPointResult r =
-          criteria.neighbourhood_cache ? model.closest_point(q, cache, 0.25) : model.closest_point(q, cache.last_triangle);
+          criteria.neighbourhood_cache ? model.closest_point(q, cache, 0.25)
+          : criteria.candidate_grid    ? model.closest_point_near(q, cache.last_triangle)
+                                       : model.closest_point(q, cache.last_triangle);
       cache.last_triangle = r.triangle;
       ws.closest[i] = r.point;
       e2 += r.squared_distance;

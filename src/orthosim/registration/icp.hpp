@@ -27,6 +27,9 @@ struct IcpCriteria {
   /// it measured no faster than the warm-started hierarchy search (1.59 vs 1.62 s CPU for 50
   /// Monte-Carlo iterations × 9 starts).
   bool neighbourhood_cache = false;
+  /// Answer through the model's candidate grid (PointMeshQuery::closest_point_near, built once
+  /// per model on first use); exact either way, a speed switch only.
+  bool candidate_grid = true;
 };
 
 struct IcpResult {
