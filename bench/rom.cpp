@@ -8,10 +8,7 @@
 // time is reported as its own benchmark.
 #include <benchmark/benchmark.h>
 
-#if __has_include("orthosim/phantom/hip_phantom.hpp")
 #include "orthosim/phantom/hip_phantom.hpp"
-#define ORTHOSIM_HAVE_HIP_PHANTOM 1
-#endif
 
 #include <chrono>
 #include <cmath>
@@ -21,7 +18,6 @@
 #include "orthosim/rom/hip_setup.hpp"
 #include "orthosim/rom/rom_map.hpp"
 
-#ifdef ORTHOSIM_HAVE_HIP_PHANTOM
 namespace {
 
 using namespace orthosim;
@@ -192,8 +188,5 @@ void BM_SixMovementsRefinedFcl(benchmark::State& state) {
 BENCHMARK(BM_SixMovementsRefinedFcl)->Unit(benchmark::kMillisecond);
 
 }  // namespace
-#else
-// The hip phantom (issue 3) is not in this build yet: nothing to measure.
-#endif
 
 BENCHMARK_MAIN();

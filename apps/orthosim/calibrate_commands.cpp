@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "command.hpp"
+#include "option_parsing.hpp"
 #include "orthosim/calibration/pivot.hpp"
 #include "orthosim/calibration/repeatability.hpp"
 #include "orthosim/calibration/session.hpp"
@@ -16,20 +17,6 @@ namespace orthosim::cli {
 namespace {
 
 using nlohmann::json;
-
-Eigen::Vector3d parse_xyz(const std::string& text, const std::string& option) {
-  std::string t = text;
-  for (char& c : t) {
-    if (c == ',') c = ' ';
-  }
-  std::istringstream in(t);
-  Eigen::Vector3d v;
-  std::string extra;
-  if (!(in >> v.x() >> v.y() >> v.z()) || (in >> extra) || !v.allFinite()) {
-    throw InputError(option, "expected three numbers x,y,z, got '" + text + "'");
-  }
-  return v;
-}
 
 json to_json(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 // NaN (a singular direction) becomes null.

@@ -22,10 +22,7 @@
 #include "orthosim/registration/study.hpp"
 #include "orthosim/report/svg.hpp"
 #include "orthosim/spatial/point_mesh_query.hpp"
-#if __has_include("orthosim/phantom/hip_phantom.hpp")
 #include "orthosim/phantom/hip_phantom.hpp"
-#define ORTHOSIM_HAVE_PHANTOM 1
-#endif
 
 namespace orthosim::cli {
 namespace {
@@ -50,7 +47,6 @@ Model load_model(const std::string& spec, const std::optional<fs::path>& landmar
   if (spec.rfind("builtin:", 0) == 0) {
     const std::string rest = spec.substr(8);
     if (rest.rfind("femur", 0) != 0) throw InputError(spec, "unknown built-in model (expected builtin:femur)");
-#ifdef ORTHOSIM_HAVE_PHANTOM
     phantom::HipPhantomParameters p;
     if (rest.size() > 5) {
       if (rest[5] != ':') throw InputError(spec, "expected builtin:femur or builtin:femur:FACETS");
@@ -70,9 +66,6 @@ Model load_model(const std::string& spec, const std::optional<fs::path>& landmar
     m.femur = f;
     m.inputs.push_back({{"model", spec}, {"phantom", phantom::describe_parameters(p)}});
     return m;
-#else
-    throw InputError(spec, "the built-in phantom femur is not part of this build; pass a femur mesh");
-#endif
   }
   m.mesh = mesh::read_mesh(spec);
   m.inputs.push_back(describe_input(spec));

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "command.hpp"
+#include "option_parsing.hpp"
 #include "orthosim/calibration/pivot.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
@@ -15,20 +16,6 @@ namespace orthosim::cli {
 namespace {
 
 using nlohmann::json;
-
-Eigen::Vector3d parse_xyz(const std::string& text, const std::string& option) {
-  std::string t = text;
-  for (char& c : t) {
-    if (c == ',') c = ' ';
-  }
-  std::istringstream in(t);
-  Eigen::Vector3d v;
-  std::string extra;
-  if (!(in >> v.x() >> v.y() >> v.z()) || (in >> extra) || !v.allFinite()) {
-    throw InputError(option, "expected three numbers x,y,z, got '" + text + "'");
-  }
-  return v;
-}
 
 struct SessionArgs {
   std::string true_offset = "-27.34,-0.03,-201.36";

@@ -2,7 +2,6 @@
 // right = mirrored left, invariance under a rigid motion of the whole input.
 #include <gtest/gtest.h>
 
-#if __has_include("orthosim/phantom/hip_phantom.hpp")
 #include <map>
 #include <random>
 
@@ -116,6 +115,3 @@ TEST(RomPhantom, RefinedIr90AgreesWithABruteForceSweep) {
 
 }  // namespace
 }  // namespace orthosim::rom
-#else
-TEST(RomPhantom, NeedsTheHipPhantom) { GTEST_SKIP() << "orthosim/phantom/hip_phantom.hpp is not in this build"; }
-#endif
