@@ -3,7 +3,9 @@
 //
 // Fixture: a ball-and-socket phantom of ≈ 81.7k (socket) + 67.7k (head and neck) facets with a
 // 1.5 mm joint space — concentric joint surfaces, the worst case for generic hierarchies
-// (DESIGN.md, Measured facts) — and, when it is in main, the default hip phantom.
+// (DESIGN.md, Measured facts) — and the default hip phantom (issue 3: 80k-facet hemipelvis,
+// 65k-facet femur) posed by its landmarks through the six clinical movements (rom/motion.hpp).
+// Every benchmark's last argument picks the fixture: 0 ball-and-socket, 1 hip phantom.
 //
 // Benchmarks: hierarchy build for both bones; per-query collide and distance at a separated
 // (neutral), a touching (0 < d < 0.1 mm) and a penetrating pose; the six-movement sweep in 1°
@@ -13,6 +15,7 @@
 // Counters `fcl_over_ours` give the ratio of FCL's CPU time to ours measured in this run.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <ctime>
 #include <cmath>
 #include <map>
@@ -21,8 +24,11 @@
 
 #include <fcl/fcl.h>
 
+#include "orthosim/anatomy/frames.hpp"
 #include "orthosim/collision/collision.hpp"
 #include "orthosim/mesh/primitives.hpp"
+#include "orthosim/phantom/hip_phantom.hpp"
+#include "orthosim/rom/motion.hpp"
 
 namespace {
 
@@ -60,6 +66,8 @@ void append_neck(TriangleMesh& m, double r, double z0, double z1, int segments) 
 }
 
 struct Fixture {
+  std::string name;
+  V centre = V::Zero();  // joint centre, the same point in both bones' frames at neutral
   TriangleMesh pelvis, femur;
   std::shared_ptr<const oc::Body> p, f;
   std::shared_ptr<fcl::BVHModel<fcl::OBBRSSd>> fp, ff;
@@ -80,9 +88,9 @@ std::shared_ptr<fcl::BVHModel<fcl::OBBRSSd>> make_fcl(const TriangleMesh& m) {
   return model;
 }
 
-oc::BodyOptions body_options() {
+oc::BodyOptions body_options(const V& centre = V::Zero()) {
   oc::BodyOptions o;
-  o.rotation_centre = V::Zero();  // the joint centre, in both bones' frames
+  o.rotation_centre = centre;  // the joint centre, in both bones' frames
   return o;
 }
 
@@ -95,6 +103,7 @@ Iso rot(const V& axis, double deg) {
 const Fixture& ball_and_socket() {
   static const Fixture fx = [] {
     Fixture x;
+    x.name = "ball_and_socket";
     // Socket: hemispherical cup (θ ≤ 90° from +z, opening towards −z), inner radius = head +
     // joint space. resolution 286 → 81.7k facets.
     x.pelvis = orthosim::mesh::make_spherical_shell(V::Zero(), kHeadRadius + kJointSpace, kHeadRadius + kJointSpace + 4,
@@ -141,6 +150,58 @@ const Fixture& ball_and_socket() {
   return fx;
 }
 
+/// Bisection on a pose sequence for a touching pose (0 < d < 0.1 mm) just before the first
+/// contact; `pose_at(a)` for fractional angles.
+template <class PoseAt>
+void find_touching(Fixture& x, double first_contact, const PoseAt& pose_at) {
+  double lo = first_contact - 1.0, hi = first_contact;
+  for (int it = 0; it < 60; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    const double d = oc::distance(*x.p, *x.f, pose_at(mid)).distance_mm;
+    if (d > 0.05) lo = mid; else hi = mid;
+    if (d > 0.02 && d < 0.08) break;
+  }
+  x.touching = pose_at(lo);
+  x.penetrating = pose_at(hi + 2.0);
+}
+
+const Fixture& hip_phantom() {
+  static const Fixture fx = [] {
+    Fixture x;
+    x.name = "hip_phantom";
+    const auto ph = orthosim::phantom::make_hip_phantom({});  // the default (healthy, left) hip
+    x.pelvis = ph.pelvis;
+    x.femur = ph.femur;
+    const auto frames = orthosim::anatomy::build_hip_frames(ph.landmarks, {}, &x.pelvis, &x.femur);
+    x.centre = frames.head_centre_mm;
+    x.p = oc::make_body(x.pelvis, body_options(frames.hip_centre_mm));
+    x.f = oc::make_body(x.femur, body_options(frames.head_centre_mm));
+    x.fp = make_fcl(x.pelvis);
+    x.ff = make_fcl(x.femur);
+    oc::CollisionRequest rq;
+    rq.stop_at_first = true;
+    for (const auto& name : orthosim::rom::six_movement_names()) {
+      const auto motion = orthosim::rom::builtin_motion(name);
+      std::vector<Iso> poses;
+      for (int a = 1; a <= static_cast<int>(motion.limit_deg); ++a) {
+        poses.push_back(frames.pelvis_from_femur(motion.at(a)));
+        if (oc::collide(*x.p, *x.f, poses.back(), rq).impinging) break;
+      }
+      x.movements.push_back(poses);
+    }
+    x.separated = frames.pelvis_from_femur(orthosim::rom::builtin_motion("flexion").at(0));
+    // Touching and penetrating on internal rotation in 90° of flexion, the cam's movement.
+    const auto ir90 = orthosim::rom::builtin_motion("ir90");
+    const auto& names = orthosim::rom::six_movement_names();
+    const auto k = static_cast<std::size_t>(std::find(names.begin(), names.end(), "ir90") - names.begin());
+    find_touching(x, static_cast<double>(x.movements.at(k).size()), [&](double a) { return frames.pelvis_from_femur(ir90.at(a)); });
+    return x;
+  }();
+  return fx;
+}
+
+const Fixture& fixture(std::int64_t which) { return which == 0 ? ball_and_socket() : hip_phantom(); }
+
 /// Our time per iteration for a label, so that FCL's benchmark can print the ratio.
 std::map<std::string, double>& ours() {
   static std::map<std::string, double> m;
@@ -167,16 +228,17 @@ fcl::Transform3d to_fcl(const Iso& t) {
 // ---------------- build ----------------
 
 void BM_Build_Ours(benchmark::State& state) {
-  const Fixture& fx = ball_and_socket();
+  const Fixture& fx = fixture(state.range(0));
   const auto t0 = cpu_now();
   std::size_t bytes = 0;
   for (auto _ : state) {
-    auto p = oc::make_body(fx.pelvis, body_options());
-    auto f = oc::make_body(fx.femur, body_options());
+    auto p = oc::make_body(fx.pelvis, body_options(fx.centre));
+    auto f = oc::make_body(fx.femur, body_options(fx.centre));
     bytes = p->tree().memory_bytes() + f->tree().memory_bytes();
     benchmark::DoNotOptimize(p);
   }
-  ours()["build"] = seconds_per_iteration(cpu_now() - t0, state.iterations());
+  ours()[fx.name + "build"] = seconds_per_iteration(cpu_now() - t0, state.iterations());
+  state.SetLabel(fx.name);
   const double facets = static_cast<double>(fx.pelvis.triangle_count() + fx.femur.triangle_count());
   state.counters["facets"] = facets;
   state.counters["tree_bytes_per_facet"] = static_cast<double>(bytes) / facets;
@@ -185,7 +247,7 @@ void BM_Build_Ours(benchmark::State& state) {
 }
 
 void BM_Build_FCL(benchmark::State& state) {
-  const Fixture& fx = ball_and_socket();
+  const Fixture& fx = fixture(state.range(0));
   const auto t0 = cpu_now();
   for (auto _ : state) {
     auto p = make_fcl(fx.pelvis);
@@ -193,7 +255,8 @@ void BM_Build_FCL(benchmark::State& state) {
     benchmark::DoNotOptimize(p);
   }
   const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
-  state.counters["fcl_over_ours"] = t / ours()["build"];
+  state.counters["fcl_over_ours"] = t / ours()[fx.name + "build"];
+  state.SetLabel(fx.name);
 }
 
 // ---------------- single queries ----------------
@@ -204,7 +267,7 @@ const Iso& pose_of(const Fixture& fx, int which) {
 const char* pose_name(int which) { return which == 0 ? "separated" : which == 1 ? "touching" : "penetrating"; }
 
 void BM_Collide_Ours(benchmark::State& state) {
-  const Fixture& fx = ball_and_socket();
+  const Fixture& fx = fixture(state.range(2));
   const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
   oc::CollisionRequest rq;  // exact, 0.1 mm
   rq.stop_at_first = state.range(1) != 0;  // 1: the ROM step search's question ("any contact?")
@@ -215,17 +278,17 @@ void BM_Collide_Ours(benchmark::State& state) {
     benchmark::DoNotOptimize(&r);
   }
   if (!rq.stop_at_first)
-    ours()[std::string("collide_") + pose_name(static_cast<int>(state.range(0)))] =
+    ours()[fx.name + "collide_" + pose_name(static_cast<int>(state.range(0)))] =
         seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["impinging"] = r.impinging;
   state.counters["contacts"] = static_cast<double>(r.contact_count);
   state.counters["node_pairs"] = static_cast<double>(r.stats.node_pairs_tested);
   state.counters["leaf_pairs"] = static_cast<double>(r.stats.leaf_pairs);
-  state.SetLabel(std::string(pose_name(static_cast<int>(state.range(0)))) + (rq.stop_at_first ? " stop_at_first" : " all contacts"));
+  state.SetLabel(fx.name + " " + pose_name(static_cast<int>(state.range(0))) + (rq.stop_at_first ? " stop_at_first" : " all contacts"));
 }
 
 void BM_Collide_FCL(benchmark::State& state) {
-  const Fixture& fx = ball_and_socket();
+  const Fixture& fx = fixture(state.range(1));
   const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
   fcl::CollisionObjectd a(fx.fp, fcl::Transform3d::Identity());
   fcl::CollisionObjectd b(fx.ff, to_fcl(pose));
@@ -240,12 +303,12 @@ void BM_Collide_FCL(benchmark::State& state) {
   }
   const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["colliding"] = hit;
-  state.counters["fcl_over_ours"] = t / ours()[std::string("collide_") + pose_name(static_cast<int>(state.range(0)))];
-  state.SetLabel(pose_name(static_cast<int>(state.range(0))));
+  state.counters["fcl_over_ours"] = t / ours()[fx.name + "collide_" + pose_name(static_cast<int>(state.range(0)))];
+  state.SetLabel(fx.name + " " + pose_name(static_cast<int>(state.range(0))));
 }
 
 void BM_Distance_Ours(benchmark::State& state) {
-  const Fixture& fx = ball_and_socket();
+  const Fixture& fx = fixture(state.range(2));
   const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
   const int variant = static_cast<int>(state.range(1));
   oc::DistanceRequest rq;
@@ -257,16 +320,16 @@ void BM_Distance_Ours(benchmark::State& state) {
     r = oc::distance(*fx.p, *fx.f, pose, rq);
     benchmark::DoNotOptimize(&r);
   }
-  ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0))) + std::to_string(variant)] =
+  ours()[fx.name + "distance_" + pose_name(static_cast<int>(state.range(0))) + std::to_string(variant)] =
       seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["distance_mm"] = std::isfinite(r.distance_mm) ? r.distance_mm : -1.0;
   state.counters["node_pairs"] = static_cast<double>(r.stats.node_pairs_tested);
-  state.SetLabel(std::string(pose_name(static_cast<int>(state.range(0)))) +
+  state.SetLabel(fx.name + " " + pose_name(static_cast<int>(state.range(0))) +
                  (variant == 0 ? " exact" : variant == 1 ? " tolerance 0.01 mm" : " within 1 mm (-1: beyond)"));
 }
 
 void BM_Distance_FCL(benchmark::State& state) {
-  const Fixture& fx = ball_and_socket();
+  const Fixture& fx = fixture(state.range(2));
   const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
   fcl::CollisionObjectd a(fx.fp, fcl::Transform3d::Identity());
   fcl::CollisionObjectd b(fx.ff, to_fcl(pose));
@@ -283,14 +346,14 @@ void BM_Distance_FCL(benchmark::State& state) {
   const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["distance_mm"] = d;
   state.counters["fcl_over_ours"] =
-      t / ours()[std::string("distance_") + pose_name(static_cast<int>(state.range(0))) + std::to_string(variant)];
-  state.SetLabel(std::string(pose_name(static_cast<int>(state.range(0)))) + (variant == 0 ? " exact" : " abs_err 0.01 mm"));
+      t / ours()[fx.name + "distance_" + pose_name(static_cast<int>(state.range(0))) + std::to_string(variant)];
+  state.SetLabel(fx.name + " " + pose_name(static_cast<int>(state.range(0))) + (variant == 0 ? " exact" : " abs_err 0.01 mm"));
 }
 
 // ---------------- six-movement sweep ----------------
 
 void BM_Sweep_Ours(benchmark::State& state) {
-  const Fixture& fx = ball_and_socket();
+  const Fixture& fx = fixture(state.range(0));
   oc::CollisionRequest rq;
   rq.stop_at_first = true;
   std::size_t poses = 0, impinged = 0;
@@ -310,17 +373,17 @@ void BM_Sweep_Ours(benchmark::State& state) {
         }
       }
   }
-  ours()["sweep"] = seconds_per_iteration(cpu_now() - t0, state.iterations());
+  ours()[fx.name + "sweep"] = seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["poses"] = static_cast<double>(poses);
   state.counters["impingements"] = static_cast<double>(impinged);
   state.counters["node_pairs_per_pose"] = static_cast<double>(pairs) / static_cast<double>(poses);
   std::string angles;
   for (const auto& mv : fx.movements) angles += std::to_string(mv.size()) + " ";
-  state.SetLabel("last angle per movement: " + angles);
+  state.SetLabel(fx.name + ", last angle per movement: " + angles);
 }
 
 void BM_Sweep_FCL(benchmark::State& state) {
-  const Fixture& fx = ball_and_socket();
+  const Fixture& fx = fixture(state.range(1));
   const bool use_distance = state.range(0) != 0;
   // FCL's distance takes tens of ms per pose here: the distance sweep is timed on every 10th
   // pose (and the last of each movement) and scaled to the full sweep (`full_sweep_estimate_s`).
@@ -359,20 +422,20 @@ void BM_Sweep_FCL(benchmark::State& state) {
   state.counters["poses_timed"] = static_cast<double>(poses);
   state.counters["impingements"] = static_cast<double>(impinged);
   state.counters["full_sweep_estimate_s"] = t;
-  state.counters["fcl_over_ours"] = t / ours()["sweep"];
-  state.SetLabel(use_distance ? "distance < 0.1 mm (touching semantics)" : "collide (penetration only)");
+  state.counters["fcl_over_ours"] = t / ours()[fx.name + "sweep"];
+  state.SetLabel(fx.name + (use_distance ? " distance < 0.1 mm (touching semantics)" : " collide (penetration only)"));
 }
 
 }  // namespace
 
-BENCHMARK(BM_Build_Ours)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Build_FCL)->Unit(benchmark::kMillisecond)->Iterations(3);
-BENCHMARK(BM_Collide_Ours)->ArgsProduct({{0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_Collide_FCL)->DenseRange(0, 2)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_Distance_Ours)->ArgsProduct({{0, 1, 2}, {0, 1, 2}})->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_Distance_FCL)->ArgsProduct({{0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->Iterations(3);
-BENCHMARK(BM_Sweep_Ours)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Sweep_FCL)->Arg(0)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Sweep_FCL)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_Build_Ours)->DenseRange(0, 1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Build_FCL)->DenseRange(0, 1)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_Collide_Ours)->ArgsProduct({{0, 1, 2}, {0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Collide_FCL)->ArgsProduct({{0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Distance_Ours)->ArgsProduct({{0, 1, 2}, {0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Distance_FCL)->ArgsProduct({{0, 1, 2}, {0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond)->Iterations(3);
+BENCHMARK(BM_Sweep_Ours)->DenseRange(0, 1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Sweep_FCL)->ArgsProduct({{0}, {0, 1}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Sweep_FCL)->ArgsProduct({{1}, {0, 1}})->Unit(benchmark::kMillisecond)->Iterations(1);
 
 BENCHMARK_MAIN();
