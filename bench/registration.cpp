@@ -6,6 +6,7 @@
 #include <benchmark/benchmark.h>
 
 #include <chrono>
+#include <ctime>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -41,7 +42,7 @@ struct Setup {
   std::vector<Vector3d> pattern, targets;
   std::shared_ptr<open3d::geometry::PointCloud> target_cloud;
   std::unique_ptr<open3d::geometry::KDTreeFlann> kdtree;
-  double kdtree_build_s = 0, bvh_build_s = 0;
+  double kdtree_build_s = 0, bvh_build_s = 0, grid_build_s = 0;
 };
 
 constexpr double kRoiLo = -100, kRoiHi = 40;
@@ -67,6 +68,11 @@ Setup& setup() {
     auto t0 = std::chrono::steady_clock::now();
     s.surface = std::make_unique<spatial::PointMeshQuery>(s.mesh, roi);
     s.bvh_build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    // The candidate grid ICP answers from (built once per model, like the hierarchy; otherwise
+    // the first study would pay for it).
+    t0 = std::chrono::steady_clock::now();
+    s.surface->prepare_grid();
+    s.grid_build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const std::vector<Region> all = {Region::direct, Region::intermediate, Region::lateral};
     s.pattern = generate_pattern(s.mesh, s.femur, all, 40, 1).positions();
     s.targets = default_targets(*s.surface, s.femur);
@@ -203,11 +209,41 @@ void BM_ClosestPointNearSurface(benchmark::State& state) {
 }
 BENCHMARK(BM_ClosestPointNearSurface)->Arg(0)->Arg(1)->ArgNames({"hint"});
 
+// The same points through the candidate grid (PointMeshQuery::closest_point_near), as ICP asks.
+void BM_ClosestPointNearSurfaceGrid(benchmark::State& state) {
+  Setup& s = setup();
+  auto rng = make_stream_rng(3, 0);
+  std::vector<Vector3d> pts;
+  for (const auto& p : s.pattern) {
+    for (int k = 0; k < 25; ++k) {
+      pts.push_back(s.surface->closest_point(p + 3.0 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng))).point +
+                    0.65 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng)));
+    }
+  }
+  for (auto _ : state) {
+    double sum = 0;
+    for (const auto& p : pts) sum += s.surface->closest_point_near(p).squared_distance;
+    benchmark::DoNotOptimize(sum);
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * pts.size()));
+  const auto g = s.surface->grid_stats();
+  state.counters["grid_build_ms"] = s.grid_build_s * 1e3;
+  state.counters["cell_mm"] = g.cell_mm;
+  state.counters["listed_cells"] = static_cast<double>(g.listed_cells);
+  state.counters["entries_per_cell"] = static_cast<double>(g.entries) / static_cast<double>(std::max<std::size_t>(1, g.listed_cells));
+}
+BENCHMARK(BM_ClosestPointNearSurfaceGrid);
+
 void BM_StudyOurs(benchmark::State& state) {
   Setup& s = setup();
   const SimulationParameters p = study_parameters();
   SimulationSummary summary;
+  // Process CPU time (all threads) beside the wall time: the shared machine's load inflates
+  // wall times, CPU seconds much less.
+  const std::clock_t c0 = std::clock();
   for (auto _ : state) summary = run_simulation(*s.surface, s.pattern, s.targets, p);
+  state.counters["cpu_s_per_study"] =
+      static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC / static_cast<double>(state.iterations());
   report(state, summary);
   state.SetLabel(s.source);
 }
@@ -228,20 +264,28 @@ BENCHMARK(BM_StudyOpen3D)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterati
 void BM_StudyRatioVsOpen3D(benchmark::State& state) {
   Setup& s = setup();
   const SimulationParameters p = study_parameters();
-  double ours_s = 0, o3d_s = 0;
+  double ours_s = 0, o3d_s = 0, ours_cpu = 0, o3d_cpu = 0;
   SimulationSummary ours, o3d;
   for (auto _ : state) {
+    const std::clock_t c0 = std::clock();
     auto t0 = std::chrono::steady_clock::now();
     ours = run_simulation(*s.surface, s.pattern, s.targets, p);
     auto t1 = std::chrono::steady_clock::now();
+    const std::clock_t c1 = std::clock();
     o3d = open3d_study(s, p);
     auto t2 = std::chrono::steady_clock::now();
+    const std::clock_t c2 = std::clock();
     ours_s = std::chrono::duration<double>(t1 - t0).count();
     o3d_s = std::chrono::duration<double>(t2 - t1).count();
+    ours_cpu = static_cast<double>(c1 - c0) / CLOCKS_PER_SEC;
+    o3d_cpu = static_cast<double>(c2 - c1) / CLOCKS_PER_SEC;
   }
   state.counters["ours_s"] = ours_s;
   state.counters["open3d_s"] = o3d_s;
   state.counters["speedup"] = o3d_s / ours_s;
+  // CPU seconds (all threads): ours runs on the TBB threads, Open3D on one.
+  state.counters["ours_cpu_s"] = ours_cpu;
+  state.counters["open3d_cpu_s"] = o3d_cpu;
   report(state, ours, "ours_");
   report(state, o3d, "o3d_");
 }
