@@ -24,6 +24,7 @@
 #include "orthosim/mesh/measures.hpp"
 #include "orthosim/mesh/weld.hpp"
 #include "orthosim/registration/study.hpp"
+#include "orthosim/rom/motion.hpp"
 #include "orthosim/rom/playback.hpp"
 
 namespace orthosim::fuzz {
@@ -33,7 +34,7 @@ inline const std::vector<std::string>& target_names() {
   static const std::vector<std::string> names = {"stl",   "obj",           "ply",        "vtp",
                                                   "markups", "landmarks_csv", "pose",       "us_session",
                                                   "us_session_csv", "study",  "pivot_poses", "tracking_csv",
-                                                  "playback_registration"};
+                                                  "playback_registration", "keyframe_path"};
   return names;
 }
 
@@ -156,6 +157,12 @@ inline void run_target(std::string_view target, std::string_view bytes) {
       }
     } else if (target == "playback_registration") {
       (void)rom::parse_registration_json(std::string(bytes), "fuzz.json");
+    } else if (target == "keyframe_path") {
+      // `orthosim rom --path`: the search walks the path in 1° steps up to its length.
+      const auto m = rom::parse_keyframe_path_json(std::string(bytes), "fuzz.json");
+      if (!(m.limit_deg > 0.0) || !std::isfinite(m.limit_deg) || m.keyframes.size() < 2) {
+        invariant_broken("keyframe path without a finite positive length");
+      }
     } else {
       invariant_broken("unknown fuzz target");
     }

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Hand-made seeds for the fuzz targets of the session, study and tracking inputs (issue 10):
-us_session, us_session_csv, study, pivot_poses, tracking_csv, playback_registration. Small valid
+us_session, us_session_csv, study, pivot_poses, tracking_csv, playback_registration, keyframe_path. Small valid
 files plus one file per kind of defect the readers must refuse. The simulator's own outputs
 (`orthosim simulate us-session ... --no-a-lines --csv`, a trimmed A-line session,
 `simulate pivot-poses`, examples/chapter4.json) were copied in as sim_* / example_* files."""
@@ -91,3 +91,13 @@ put("playback_registration", "hand_inverse", {"pelvis_from_pelvis_tracker": I4, 
 put("playback_registration", "hand_missing", {"pelvis_tracker_from_pelvis": POSE})
 put("playback_registration", "hand_overflow", '{"pelvis_tracker_from_pelvis": [[1e400]]}')
 put("playback_registration", "hand_not_object", "[1, 2, 3]")
+
+# --- keyframe_path (`orthosim rom --path`) -------------------------------------------------------
+put("keyframe_path", "hand_object", {"name": "squat", "keyframes": [{"flexion": 0}, {"flexion": 90, "rotation": 10},
+                                                                     {"flexion": 100, "abduction": -15}]})
+put("keyframe_path", "hand_arrays", "[[0,0,0],[3,4,0]]")
+put("keyframe_path", "hand_overflow", "[[0,0,0],[1e400,0,0]]")
+put("keyframe_path", "hand_huge", "[[0,0,0],[1e300,0,0]]")
+put("keyframe_path", "hand_nan_string", '{"keyframes": [[0,0,0],["NaN",0,0]]}')
+put("keyframe_path", "hand_one", "[[0,0,0]]")
+put("keyframe_path", "hand_duplicate", '{"keyframes": [[0,0,0],[1,0,0]], "keyframes": [[0,0,0],[0,0,0]]}')

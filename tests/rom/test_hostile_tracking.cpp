@@ -1,11 +1,12 @@
-// Issue 10, hostile-input corpus for `orthosim playback`'s inputs: the tracking CSV (two
-// tracker poses per frame) and the registration JSON. Each hand-made input must end in an
+// Issue 10, hostile-input corpus for `orthosim playback`'s inputs — the tracking CSV (two
+// tracker poses per frame) and the registration JSON — and for `orthosim rom --path` keyframes. Each hand-made input must end in an
 // InputError whose one-line message names the file and the defect.
 #include <gtest/gtest.h>
 
 #include <string>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/rom/motion.hpp"
 #include "orthosim/rom/playback.hpp"
 
 namespace orthosim::rom {
@@ -89,6 +90,25 @@ TEST(HostileRegistration, EachDefectNamed) {
   expect_error(registration_error(std::string("{\"femur_tracker_from_femur\":") + kPose +
                                   ",\"femur_tracker_from_femur\":" + kPose + "}"),
                "reg.json", "duplicate key \"femur_tracker_from_femur\"");
+}
+
+std::string path_error(const std::string& text) {
+  return error_of([&] { (void)parse_keyframe_path_json(text, "path.json"); });
+}
+
+TEST(HostileKeyframePath, EachDefectNamed) {
+  const Motion m = parse_keyframe_path_json("{\"name\":\"p\",\"keyframes\":[[0,0,0],[3,4,0]]}", "path.json");
+  EXPECT_DOUBLE_EQ(m.limit_deg, 5.0);
+  // Beyond double: json::out_of_range escaped the parse_error handler as an internal error.
+  expect_error(path_error("[[0,0,0],[1e400,0,0]]"), "path.json", "number overflow");
+  // Finite but absurd: the path length is the search limit, walked in 1° steps.
+  expect_error(path_error("[[0,0,0],[1e300,0,0]]"), "path.json", "keyframe 1: flexion 1e+300 is beyond ±360 degrees");
+  expect_error(path_error("{\"keyframes\":[[0,0,0],[0,-400,0]]}"), "path.json", "keyframe 1: abduction");
+  expect_error(path_error("[[0,0,0]]"), "path.json", "at least 2 keyframes, got 1");
+  expect_error(path_error("[]"), "path.json", "at least 2 keyframes, got 0");
+  expect_error(path_error("{\"keyframes\":5}"), "path.json", "\"keyframes\" is not an array");
+  expect_error(path_error("{\"keyframes\":[[0,0,0],[1,0,0]],\"keyframes\":[[0,0,0],[0,0,0]]}"), "path.json",
+               "duplicate key \"keyframes\" in the top-level object");
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 
 namespace orthosim::rom {
 
@@ -106,12 +107,9 @@ Motion keyframe_motion(const std::string& name, const std::vector<JointAngles>& 
 }
 
 Motion parse_keyframe_path_json(const std::string& text, const std::string& source) {
-  nlohmann::json doc;
-  try {
-    doc = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw InputError(source, std::string("invalid JSON: ") + e.what());
-  }
+  // parse_json_input, not json::parse: a number beyond double threw json::out_of_range past the
+  // parse_error handler (an internal error instead of the file's name), issue 10.
+  nlohmann::json doc = parse_json_input(text, source);
   std::string name = "path";
   const nlohmann::json* list = &doc;
   if (doc.is_object()) {
@@ -127,6 +125,11 @@ Motion parse_keyframe_path_json(const std::string& text, const std::string& sour
     }
     const double d = v.get<double>();
     if (!std::isfinite(d)) throw InputError(source, fmt::format("keyframe {}: {} is not finite", i, what));
+    // A joint angle beyond one turn is no position of the hip; 1e300 made the path length (the
+    // search limit, walked in 1° steps) infinite or astronomically long (issue 10).
+    if (std::abs(d) > 360.0) {
+      throw InputError(source, fmt::format("keyframe {}: {} {} is beyond ±360 degrees", i, what, d));
+    }
     return d;
   };
   std::vector<JointAngles> keys;
