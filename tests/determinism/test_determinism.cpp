@@ -138,6 +138,11 @@ TEST(Determinism, ImpingementVerification) {
 }
 
 TEST(Determinism, PhantomRomAndResection) {
+#if defined(__SANITIZE_ADDRESS__)
+  // Seven minutes under ASan on 2 cores (the resection's level set); the Release suite, which CI
+  // also runs, covers it, and thread independence does not depend on the sanitizer.
+  GTEST_SKIP() << "runs in the Release suite only (too slow under AddressSanitizer)";
+#endif
   test::TempDir d;
   ASSERT_EQ(test::run_cli("phantom hip --variant cam --facets 12000 --out " + (d / "cam").string()).exit_code, 0);
   expect_thread_independent("phantom hip --variant cam --facets 12000 --out OUT/phantom");
