@@ -183,8 +183,9 @@ void report(benchmark::State& state, const SimulationSummary& s, const std::stri
   state.counters[prefix + "icp_iters"] = s.mean_icp_iterations / 9.0;
 }
 
-void BM_ClosestPointNearSurface(benchmark::State& state) {
-  Setup& s = setup();
+/// ICP-like query points: 25 per pattern point, scattered 3 mm along the surface and 0.65 mm
+/// off it (the combined noise), the same for every closest-point benchmark.
+std::vector<Vector3d> near_surface_points(const Setup& s) {
   auto rng = make_stream_rng(3, 0);
   std::vector<Vector3d> pts;
   for (const auto& p : s.pattern) {
@@ -193,6 +194,12 @@ void BM_ClosestPointNearSurface(benchmark::State& state) {
                     0.65 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng)));
     }
   }
+  return pts;
+}
+
+void BM_ClosestPointNearSurface(benchmark::State& state) {
+  Setup& s = setup();
+  const std::vector<Vector3d> pts = near_surface_points(s);
   std::vector<std::int32_t> hints(pts.size(), -1);
   for (std::size_t i = 0; i < pts.size(); ++i) hints[i] = s.surface->closest_point(pts[i]).triangle;
   const bool warm = state.range(0) != 0;
@@ -212,14 +219,7 @@ BENCHMARK(BM_ClosestPointNearSurface)->Arg(0)->Arg(1)->ArgNames({"hint"});
 // The same points through the candidate grid (PointMeshQuery::closest_point_near), as ICP asks.
 void BM_ClosestPointNearSurfaceGrid(benchmark::State& state) {
   Setup& s = setup();
-  auto rng = make_stream_rng(3, 0);
-  std::vector<Vector3d> pts;
-  for (const auto& p : s.pattern) {
-    for (int k = 0; k < 25; ++k) {
-      pts.push_back(s.surface->closest_point(p + 3.0 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng))).point +
-                    0.65 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng)));
-    }
-  }
+  const std::vector<Vector3d> pts = near_surface_points(s);
   for (auto _ : state) {
     double sum = 0;
     for (const auto& p : pts) sum += s.surface->closest_point_near(p).squared_distance;

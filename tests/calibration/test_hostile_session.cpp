@@ -13,6 +13,7 @@
 #include "orthosim/calibration/session.hpp"
 #include "orthosim/core/error.hpp"
 #include "support/cli.hpp"
+#include "support/input_error.hpp"
 
 namespace orthosim::calibration {
 namespace {
@@ -42,19 +43,11 @@ json aline_block() {
 
 // The message of the InputError that parsing `text` as `source` throws ("" if none).
 std::string session_error(const std::string& text, const std::string& source = "hostile.json") {
-  try {
-    (void)parse_us_session(text, source);
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
+  return test::input_error_of([&] { (void)parse_us_session(text, source); });
 }
 
 void expect_error(const std::string& message, const std::string& source, const std::string& defect) {
-  ASSERT_FALSE(message.empty()) << "no InputError; expected one about " << defect;
-  EXPECT_EQ(message.rfind(source + ": ", 0), 0u) << message;
-  EXPECT_NE(message.find(defect), std::string::npos) << message;
-  EXPECT_EQ(message.find('\n'), std::string::npos) << "not one line: " << message;
+  test::expect_input_error(message, source + ": ", defect);
 }
 
 TEST(HostileSession, AValidDocumentParses) {

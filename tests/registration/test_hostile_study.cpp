@@ -11,6 +11,7 @@
 #include "orthosim/core/error.hpp"
 #include "orthosim/registration/study.hpp"
 #include "support/cli.hpp"
+#include "support/input_error.hpp"
 
 namespace orthosim::registration {
 namespace {
@@ -27,21 +28,13 @@ json study_doc() {
 }
 
 std::string study_error(const std::string& text) {
-  try {
-    (void)parse_study_config_text(text, "/base", "study.json");
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
+  return test::input_error_of([&] { (void)parse_study_config_text(text, "/base", "study.json"); });
 }
 
 std::string study_error(const json& doc) { return study_error(std::string(doc.dump())); }
 
 void expect_error(const std::string& message, const std::string& defect) {
-  ASSERT_FALSE(message.empty()) << "no InputError; expected one about " << defect;
-  EXPECT_EQ(message.rfind("study.json", 0), 0u) << message;
-  EXPECT_NE(message.find(defect), std::string::npos) << message;
-  EXPECT_EQ(message.find('\n'), std::string::npos) << "not one line: " << message;
+  test::expect_input_error(message, "study.json", defect);
 }
 
 TEST(HostileStudy, AValidConfigParses) {

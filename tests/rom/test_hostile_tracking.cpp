@@ -8,6 +8,7 @@
 #include "orthosim/core/error.hpp"
 #include "orthosim/rom/motion.hpp"
 #include "orthosim/rom/playback.hpp"
+#include "support/input_error.hpp"
 
 namespace orthosim::rom {
 namespace {
@@ -18,25 +19,14 @@ const std::string kHeader =
 const std::string kRow = "0,1,0,0,0,0,0,-1000,0.7071,0.7071,0,0,5,-20,-1100\n";
 const char* kPose = "[[0,-1,0,10.5],[1,0,0,-3],[0,0,1,-1200],[0,0,0,1]]";
 
-template <typename F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::input_error_of;
 
 void expect_error(const std::string& message, const std::string& source, const std::string& defect) {
-  ASSERT_FALSE(message.empty()) << "no InputError; expected one about " << defect;
-  EXPECT_EQ(message.rfind(source + ": ", 0), 0u) << message;
-  EXPECT_NE(message.find(defect), std::string::npos) << message;
-  EXPECT_EQ(message.find('\n'), std::string::npos) << "not one line: " << message;
+  test::expect_input_error(message, source + ": ", defect);
 }
 
 std::string tracking_error(const std::string& text) {
-  return error_of([&] { (void)parse_tracking_csv(text, "track.csv"); });
+  return input_error_of([&] { (void)parse_tracking_csv(text, "track.csv"); });
 }
 
 TEST(HostileTracking, AValidFileParses) {
@@ -72,7 +62,7 @@ TEST(HostileTracking, HugeCoordinatesStayFinite) {
 }
 
 std::string registration_error(const std::string& text) {
-  return error_of([&] { (void)parse_registration_json(text, "reg.json"); });
+  return input_error_of([&] { (void)parse_registration_json(text, "reg.json"); });
 }
 
 TEST(HostileRegistration, EachDefectNamed) {
@@ -93,7 +83,7 @@ TEST(HostileRegistration, EachDefectNamed) {
 }
 
 std::string path_error(const std::string& text) {
-  return error_of([&] { (void)parse_keyframe_path_json(text, "path.json"); });
+  return input_error_of([&] { (void)parse_keyframe_path_json(text, "path.json"); });
 }
 
 TEST(HostileKeyframePath, EachDefectNamed) {
