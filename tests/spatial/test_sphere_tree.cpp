@@ -1,10 +1,14 @@
 // The eq. 5-1 bounding-sphere hierarchy: structure, enclosure, radial intervals, nearest query.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <random>
+
+#include <tbb/global_control.h>
 
 #include "../collision/test_meshes.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/geometry/bounding_sphere.hpp"
 #include "orthosim/geometry/closest_point_triangle.hpp"
 #include "orthosim/spatial/sphere_tree.hpp"
 
@@ -35,7 +39,7 @@ void check_structure(const SphereTree& tree, const mesh::TriangleMesh& m, std::s
     }
     EXPECT_GE(n.count, 2u);
     ASSERT_LE(n.first + n.count, nodes.size());
-    EXPECT_GT(n.first, i);  // breadth-first: children after their parent
+    EXPECT_GT(n.first, i);  // children after their parent
     for (std::uint32_t k = n.first; k < n.first + n.count; ++k) {
       ++parent_count[k];
       const SphereNode& ch = nodes[k];
@@ -112,6 +116,46 @@ TEST(SphereTree, Level1GroupsRespectTheMergingDistance) {
   // Larger d0, fewer levels (eq. 5-1 doubles d at every level).
   o.d0_mm = 20.0;
   EXPECT_LE(SphereTree::build(m, o).nodes_per_level().size(), tree.nodes_per_level().size());
+}
+
+TEST(SphereTree, Level1CountEqualsTheGreedyGatherByBruteForce) {
+  // eq. 5-1 at level 0 by brute force, seeds in triangle order: the number of level-1 nodes
+  // (groups and lone leaves) must be the tree's. d0 = 5 mm uses cells of d0; d0 = 0.5 mm asks
+  // for more cells than leaves, so the grid coarsens its cells — the count must not change.
+  const auto m = test::icosphere(V(3, -2, 1), 40.0, 4);
+  std::vector<V> centres;
+  for (std::size_t t = 0; t < m.triangle_count(); ++t)
+    centres.push_back(geometry::smallest_enclosing_sphere(m.corner(t, 0), m.corner(t, 1), m.corner(t, 2)).centre);
+  for (double d0 : {5.0, 0.5}) {
+    std::vector<char> merged(centres.size(), 0);
+    std::size_t groups = 0;
+    for (std::size_t s = 0; s < centres.size(); ++s) {
+      if (merged[s]) continue;
+      ++groups;
+      for (std::size_t q = 0; q < centres.size(); ++q)
+        if (!merged[q] && (centres[q] - centres[s]).squaredNorm() <= d0 * d0) merged[q] = 1;
+    }
+    SphereTreeOptions o;
+    o.d0_mm = d0;
+    const auto tree = SphereTree::build(m, o);
+    EXPECT_EQ(tree.nodes_per_level().at(1), groups) << "d0 = " << d0;
+    check_structure(tree, m, o.max_children);
+  }
+}
+
+TEST(SphereTree, SameTreeWhateverTheThreadCount) {
+  std::mt19937_64 rng(3);
+  const auto m = test::lumpy_sphere(rng, V(0, 0, 0), 30, 5, 2.0);
+  SphereTreeOptions o;
+  o.radial_centre = V(1, 1, 1);
+  auto build_with = [&](int threads) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+    return SphereTree::build(m, o);
+  };
+  const auto one = build_with(1), two = build_with(2);
+  ASSERT_EQ(one.nodes().size(), two.nodes().size());
+  EXPECT_EQ(0, std::memcmp(one.nodes().data(), two.nodes().data(), one.nodes().size() * sizeof(SphereNode)));
+  EXPECT_EQ(one.depth(), two.depth());
 }
 
 TEST(SphereTree, RadialIntervalsBoundEveryPoint) {

@@ -1,11 +1,13 @@
-// Bottom-up bounding-sphere hierarchy of §5.2 (eq. 5-1) in a flat breadth-first array.
+// Bottom-up bounding-sphere hierarchy of §5.2 (eq. 5-1) in one flat array.
 #include "orthosim/spatial/sphere_tree.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <numeric>
 #include <string>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include "orthosim/core/error.hpp"
 #include "orthosim/geometry/bounding_sphere.hpp"
@@ -15,37 +17,42 @@ namespace {
 
 using geometry::Sphere;
 
-/// A node while building: children are a range of `pool`.
+/// A node while building; its children are pool[first, first + child_count).
+/// Nodes travel by value — through the levels, the gathered groups and the pool — never as
+/// indices into one node array: every pass of the build then reads memory in order, where
+/// chasing indices into a 6 MB array cost more than the geometry.
+/// 48 bytes: the radial interval is already rounded outwards to the float of SphereNode.
 struct WorkNode {
   Sphere sphere;
-  double r_min = 0;
-  double r_max = 0;
-  std::int32_t triangle = -1;
-  std::uint32_t child_begin = 0;
-  std::uint32_t child_count = 0;
-  std::uint8_t level = 0;  ///< eq. 5-1 level; bit 7 set for intermediate nodes
+  float r_min = 0;
+  float r_max = 0;
+  std::uint32_t first = 0;             ///< leaf: the triangle; otherwise: child_begin in the pool
+  std::uint32_t child_count : 24 = 0;  ///< 0 for a leaf
+  std::uint32_t level : 8 = 0;         ///< eq. 5-1 level; bit 7 set for intermediate nodes
 };
+static_assert(sizeof(WorkNode) == 48);
+constexpr std::size_t kMaxChildren = (1u << 24) - 1;
 
 class Builder {
  public:
-  Builder(std::size_t max_children) : max_children_(max_children) {}
+  explicit Builder(std::size_t max_children) : max_children_(max_children) {}
 
-  std::vector<WorkNode> work;
-  std::vector<std::uint32_t> pool;
+  /// Every node except the root, as the concatenated child lists of their parents.
+  std::vector<WorkNode> pool;
   std::size_t intermediate = 0;
 
   /// A parent enclosing `members` (≥ 2), split into a balanced subtree when larger than
-  /// max_children. Returns the parent's index.
-  std::uint32_t make_parent(std::vector<std::uint32_t>& members, bool is_intermediate, std::uint8_t level) {
+  /// max_children. Reorders `members`.
+  WorkNode make_parent(std::vector<WorkNode>& members, bool is_intermediate, std::uint8_t level) {
     return make_parent(members, 0, members.size(), is_intermediate, level);
   }
 
  private:
   /// The parent of members[begin, end), reordering that range in place.
-  std::uint32_t make_parent(std::vector<std::uint32_t>& members, std::size_t begin, std::size_t end,
-                            bool is_intermediate, std::uint8_t level) {
+  WorkNode make_parent(std::vector<WorkNode>& members, std::size_t begin, std::size_t end, bool is_intermediate,
+                       std::uint8_t level) {
     const std::size_t m = end - begin;
-    std::vector<std::uint32_t> children;
+    std::vector<WorkNode> children;
     if (max_children_ == 0 || m <= max_children_) {
       children.assign(members.begin() + static_cast<std::ptrdiff_t>(begin),
                       members.begin() + static_cast<std::ptrdiff_t>(end));
@@ -57,6 +64,7 @@ class Builder {
       const std::size_t parts = std::max<std::size_t>(2, (m + capacity - 1) / capacity);
       std::vector<std::size_t> cuts{begin};
       split(members, begin, end, parts, cuts);
+      children.reserve(cuts.size() - 1);
       for (std::size_t g = 0; g + 1 < cuts.size(); ++g) {
         if (cuts[g + 1] - cuts[g] == 1) {
           children.push_back(members[cuts[g]]);
@@ -67,27 +75,29 @@ class Builder {
     }
     if (is_intermediate) ++intermediate;
     WorkNode node;
-    node.child_begin = static_cast<std::uint32_t>(pool.size());
-    node.child_count = static_cast<std::uint32_t>(children.size());
+    if (children.size() > kMaxChildren)
+      throw InputError("sphere tree", "a group of " + std::to_string(children.size()) +
+                                          " nodes is too large; use a bounded fan-out (max_children > 0)");
+    node.first = static_cast<std::uint32_t>(pool.size());
+    node.child_count = static_cast<std::uint32_t>(children.size()) & kMaxChildren;
     spheres_.clear();
-    node.r_min = std::numeric_limits<double>::infinity();
+    node.r_min = std::numeric_limits<float>::infinity();
     node.r_max = 0;
-    for (std::uint32_t c : children) {
+    for (const WorkNode& c : children) {
       pool.push_back(c);
-      spheres_.push_back(work[c].sphere);
-      node.r_min = std::min(node.r_min, work[c].r_min);
-      node.r_max = std::max(node.r_max, work[c].r_max);
+      spheres_.push_back(c.sphere);
+      node.r_min = std::min(node.r_min, c.r_min);
+      node.r_max = std::max(node.r_max, c.r_max);
     }
     node.sphere = geometry::enclosing_sphere(spheres_);
-    node.level = static_cast<std::uint8_t>(is_intermediate ? (level | 0x80) : level);
-    work.push_back(node);
-    return static_cast<std::uint32_t>(work.size() - 1);
+    node.level = is_intermediate ? (level | 0x80u) : level;
+    return node;
   }
 
   /// Splits members[begin, end) into `parts` groups by median cuts along the longest axis of
   /// the centres' bounding box (balanced, spatially compact groups); appends each group's end
   /// to `cuts`.
-  void split(std::vector<std::uint32_t>& members, std::size_t begin, std::size_t end, std::size_t parts,
+  void split(std::vector<WorkNode>& members, std::size_t begin, std::size_t end, std::size_t parts,
              std::vector<std::size_t>& cuts) {
     const std::size_t n = end - begin;
     if (parts <= 1 || n <= 1) {
@@ -97,8 +107,8 @@ class Builder {
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
     Eigen::Vector3d hi = -lo;
     for (std::size_t i = begin; i < end; ++i) {
-      lo = lo.cwiseMin(work[members[i]].sphere.centre);
-      hi = hi.cwiseMax(work[members[i]].sphere.centre);
+      lo = lo.cwiseMin(members[i].sphere.centre);
+      hi = hi.cwiseMax(members[i].sphere.centre);
     }
     int axis = 0;
     (hi - lo).maxCoeff(&axis);
@@ -107,9 +117,7 @@ class Builder {
     std::nth_element(members.begin() + static_cast<std::ptrdiff_t>(begin),
                      members.begin() + static_cast<std::ptrdiff_t>(mid),
                      members.begin() + static_cast<std::ptrdiff_t>(end),
-                     [&](std::uint32_t a, std::uint32_t b) {
-                       return work[a].sphere.centre[axis] < work[b].sphere.centre[axis];
-                     });
+                     [&](const WorkNode& a, const WorkNode& b) { return a.sphere.centre[axis] < b.sphere.centre[axis]; });
     split(members, begin, mid, left_parts, cuts);
     split(members, mid, end, parts - left_parts, cuts);
   }
@@ -127,15 +135,6 @@ float round_down(double x) {
   return static_cast<double>(f) <= x ? f : std::nextafter(f, -std::numeric_limits<float>::infinity());
 }
 
-std::uint64_t cell_key(const Eigen::Vector3d& p, const Eigen::Vector3d& origin, double cell) {
-  // 21 bits per axis: enough for any bone at any level (2^21 cells of ≥ 10 mm).
-  auto coord = [&](int k) {
-    const double v = std::floor((p[k] - origin[k]) / cell);
-    return static_cast<std::uint64_t>(std::clamp(v, 0.0, double((1u << 21) - 1)));
-  };
-  return (coord(0) << 42) | (coord(1) << 21) | coord(2);
-}
-
 }  // namespace
 
 SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOptions& options) {
@@ -148,82 +147,116 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
         throw InputError("sphere tree", "triangle references vertex " + std::to_string(t[k]) + " out of range");
 
   Builder b(options.max_children);
-  b.work.reserve(n + n / 2);
-  // Leaves (level 0): the smallest sphere of each triangle and its radial interval.
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-  for (std::size_t t = 0; t < n; ++t) {
-    const Eigen::Vector3d& a = mesh.corner(t, 0);
-    const Eigen::Vector3d& c1 = mesh.corner(t, 1);
-    const Eigen::Vector3d& c2 = mesh.corner(t, 2);
-    WorkNode leaf;
-    leaf.sphere = geometry::smallest_enclosing_sphere(a, c1, c2);
-    if (!std::isfinite(leaf.sphere.radius) || !leaf.sphere.centre.allFinite())
-      throw InputError("sphere tree", "triangle " + std::to_string(t) + " has a non-finite vertex");
-    leaf.triangle = static_cast<std::int32_t>(t);
-    if (options.radial_centre) {
-      const Eigen::Vector3d& o = *options.radial_centre;
-      leaf.r_max = std::max({(a - o).norm(), (c1 - o).norm(), (c2 - o).norm()});
-      leaf.r_min = std::sqrt(geometry::closest_point_on_triangle(o, a, c1, c2).squared_distance);
-    } else {
-      leaf.r_min = 0;
-      leaf.r_max = std::numeric_limits<double>::infinity();
+  b.pool.reserve(n + n / 4);
+  // Leaves (level 0): the smallest sphere of each triangle and its radial interval. Independent
+  // per triangle, so computed in parallel; the result does not depend on the thread count.
+  std::vector<WorkNode> level(n);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 2048), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t t = r.begin(); t < r.end(); ++t) {
+      const Eigen::Vector3d& a = mesh.corner(t, 0);
+      const Eigen::Vector3d& c1 = mesh.corner(t, 1);
+      const Eigen::Vector3d& c2 = mesh.corner(t, 2);
+      WorkNode& leaf = level[t];
+      leaf.sphere = geometry::smallest_enclosing_sphere(a, c1, c2);
+      leaf.first = static_cast<std::uint32_t>(t);
+      if (options.radial_centre) {
+        const Eigen::Vector3d& o = *options.radial_centre;
+        leaf.r_max = round_up(std::max({(a - o).norm(), (c1 - o).norm(), (c2 - o).norm()}));
+        leaf.r_min = std::max(0.0f, round_down(std::sqrt(geometry::closest_point_on_triangle(o, a, c1, c2).squared_distance)));
+      } else {
+        leaf.r_min = 0;
+        leaf.r_max = std::numeric_limits<float>::infinity();
+      }
     }
-    lo = lo.cwiseMin(leaf.sphere.centre);
-    b.work.push_back(leaf);
+  });
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d hi = -lo;
+  for (std::size_t t = 0; t < n; ++t) {
+    const Sphere& leaf = level[t].sphere;
+    // The first bad triangle in index order, whatever the thread count.
+    if (!std::isfinite(leaf.radius) || !leaf.centre.allFinite())
+      throw InputError("sphere tree", "triangle " + std::to_string(t) + " has a non-finite vertex");
+    lo = lo.cwiseMin(leaf.centre);
+    hi = hi.cwiseMax(leaf.centre);
   }
 
   SphereTree tree;
   tree.leaf_count_ = n;
   tree.radial_centre_ = options.radial_centre;
-  std::vector<std::uint32_t> level(n);
-  std::iota(level.begin(), level.end(), 0u);
   tree.nodes_per_level_.push_back(n);
 
+  const Eigen::Vector3d leaves_lo = lo;
   // Levels by eq. 5-1: gather within d_i = d0·2^i of a seed, using a uniform grid of cell d_i
-  // so that a gather looks at the 27 cells around the seed only.
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> cells;
-  std::vector<char> merged;
-  std::vector<std::uint32_t> group;
+  // so that a gather looks at the 27 cells around the seed only. The level is counting-sorted
+  // by cell (x, then y, then z; level order within a cell) and its centres copied into that
+  // order, so that a gather scans contiguous memory (chasing WorkNodes dominated the build).
+  std::vector<std::uint32_t> cell_of;      // linear cell index of each node of the level
+  std::vector<std::uint32_t> cell_start;   // first sorted position of each cell; size cells + 1
+  std::vector<std::uint32_t> sorted;       // level positions in cell order
+  std::vector<std::uint32_t> position_of;  // level position → sorted position
   std::vector<Eigen::Vector3d> sorted_centres;
-  std::vector<std::uint64_t> sorted_keys;
-  std::vector<std::uint32_t> position_of;
+  std::vector<char> merged;
+  std::vector<WorkNode> group;
   for (int i = 0; level.size() > 1; ++i) {
     const double d = options.d0_mm * std::ldexp(1.0, i);
     const double d2 = d * d;
-    const Eigen::Vector3d origin = lo - Eigen::Vector3d::Constant(2 * d);
-    // Sort the level by grid cell and copy the centres into that order, so that a gather
-    // scans contiguous memory (the gather dominated the build when it chased WorkNodes).
-    cells.clear();
-    for (std::uint32_t k = 0; k < level.size(); ++k)
-      cells.emplace_back(cell_key(b.work[level[k]].sphere.centre, origin, d), k);
-    std::sort(cells.begin(), cells.end());
-    sorted_centres.resize(cells.size());
-    sorted_keys.resize(cells.size());
-    position_of.resize(cells.size());
-    for (std::size_t q = 0; q < cells.size(); ++q) {
-      sorted_centres[q] = b.work[level[cells[q].second]].sphere.centre;
-      sorted_keys[q] = cells[q].first;
-      position_of[cells[q].second] = static_cast<std::uint32_t>(q);
+    // Cells of at least d (the gather's reach), with empty layers on every side, so that the 27
+    // neighbours of any occupied cell exist. A tiny d0 on a large mesh would ask for more cells
+    // than nodes: the cells then grow, which keeps every gather exact (it tests distances) and
+    // the grid no larger than the level.
+    const Eigen::Vector3d base = lo.cwiseMin(leaves_lo);
+    const Eigen::Vector3d extent = hi - base;
+    double cell = d;
+    auto cells_along = [&](int k) { return std::floor(extent[k] / cell) + 5; };
+    const double budget = std::max(4.0 * static_cast<double>(level.size()), 4096.0);
+    while (cells_along(0) * cells_along(1) * cells_along(2) > budget) cell *= 2;
+    const auto nx = static_cast<std::uint64_t>(cells_along(0));
+    const auto ny = static_cast<std::uint64_t>(cells_along(1));
+    const auto nz = static_cast<std::uint64_t>(cells_along(2));
+    const Eigen::Vector3d origin = base - Eigen::Vector3d::Constant(2 * cell);
+    auto coord = [&](const Eigen::Vector3d& p, int k) {
+      return static_cast<std::uint64_t>(std::floor((p[k] - origin[k]) / cell));
+    };
+    auto linear = [&](std::uint64_t x, std::uint64_t y, std::uint64_t z) {
+      return static_cast<std::uint32_t>((x * ny + y) * nz + z);
+    };
+    const std::size_t m = level.size();
+    cell_of.resize(m);
+    cell_start.assign(nx * ny * nz + 1, 0);
+    for (std::size_t k = 0; k < m; ++k) {
+      const Eigen::Vector3d& c = level[k].sphere.centre;
+      cell_of[k] = linear(coord(c, 0), coord(c, 1), coord(c, 2));
+      ++cell_start[cell_of[k] + 1];
     }
-    merged.assign(level.size(), 0);  // indexed by sorted position
-    std::vector<std::uint32_t> next;
-    for (std::uint32_t s = 0; s < level.size(); ++s) {
+    for (std::size_t c = 1; c < cell_start.size(); ++c) cell_start[c] += cell_start[c - 1];
+    sorted.resize(m);
+    position_of.resize(m);
+    sorted_centres.resize(m);
+    {
+      std::vector<std::uint32_t> fill(cell_start.begin(), cell_start.end() - 1);
+      for (std::size_t k = 0; k < m; ++k) {
+        const std::uint32_t q = fill[cell_of[k]]++;
+        sorted[q] = static_cast<std::uint32_t>(k);
+        position_of[k] = q;
+        sorted_centres[q] = level[k].sphere.centre;
+      }
+    }
+    merged.assign(m, 0);  // indexed by sorted position
+    std::vector<WorkNode> next;
+    for (std::uint32_t s = 0; s < m; ++s) {
       if (merged[position_of[s]]) continue;
-      const Eigen::Vector3d cs = b.work[level[s]].sphere.centre;
-      const std::uint64_t key = sorted_keys[position_of[s]];
-      const auto kx = key >> 42, ky = (key >> 21) & 0x1FFFFF, kz = key & 0x1FFFFF;
+      const Eigen::Vector3d& cs = sorted_centres[position_of[s]];
+      const std::uint64_t kx = coord(cs, 0), ky = coord(cs, 1), kz = coord(cs, 2);
       group.clear();
       for (std::uint64_t x = kx - 1; x <= kx + 1; ++x)
         for (std::uint64_t y = ky - 1; y <= ky + 1; ++y) {
           // The three z-cells of a (x, y) column are adjacent in the sorted order.
-          const std::uint64_t k0 = (x << 42) | (y << 21) | (kz - 1);
-          const std::uint64_t k1 = (x << 42) | (y << 21) | (kz + 1);
-          auto q = static_cast<std::size_t>(std::lower_bound(sorted_keys.begin(), sorted_keys.end(), k0) - sorted_keys.begin());
-          for (; q < sorted_keys.size() && sorted_keys[q] <= k1; ++q) {
+          const std::uint32_t q_end = cell_start[linear(x, y, kz + 1) + 1];
+          for (std::uint32_t q = cell_start[linear(x, y, kz - 1)]; q < q_end; ++q) {
             if (merged[q]) continue;
             if ((sorted_centres[q] - cs).squaredNorm() <= d2) {
               merged[q] = 1;
-              group.push_back(level[cells[q].second]);
+              group.push_back(level[sorted[q]]);
             }
           }
         }
@@ -236,39 +269,55 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
     }
     tree.nodes_per_level_.push_back(next.size());
     level.swap(next);
+    // The next level's centres lie inside this level's box grown by the children's radii; the
+    // box only sizes the grid, so recompute it rather than bound it.
+    lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+    hi = -lo;
+    for (const WorkNode& k : level) {
+      lo = lo.cwiseMin(k.sphere.centre);
+      hi = hi.cwiseMax(k.sphere.centre);
+    }
   }
   tree.intermediate_count_ = b.intermediate;
 
-  // Breadth-first layout: root at 0, each node's children contiguous.
-  const std::uint32_t root = level.front();
-  tree.nodes_.reserve(b.work.size());
-  tree.levels_.reserve(b.work.size());
-  std::vector<std::uint32_t> order{root};
-  std::vector<std::uint32_t> depth_of{1};
-  tree.nodes_.resize(1);
-  for (std::size_t q = 0; q < order.size(); ++q) {
-    const WorkNode& w = b.work[order[q]];
-    SphereNode& out = tree.nodes_[q];
-    tree.levels_.push_back(w.level);
+  // Layout: root at 0, every node's children contiguous and after their parent. The child
+  // lists in `pool` already hold every node but the root exactly once, each list contiguous, and
+  // a parent's own entry is appended after its children's list (a parent is made after its
+  // children). Reading the pool backwards therefore gives such a layout directly: pool position
+  // p becomes node pool.size() − p, in one sequential pass instead of a pointer-chasing
+  // breadth-first walk (which took a fifth of the build).
+  const std::size_t total = b.pool.size() + 1;
+  const std::size_t last = b.pool.size();
+  auto place = [&](const WorkNode& w, std::size_t index) {
+    SphereNode& out = tree.nodes_[index];
+    tree.levels_[index] = w.level;
     const Eigen::Vector3f cf = w.sphere.centre.cast<float>();
     const double err = (cf.cast<double>() - w.sphere.centre).norm();
     out.centre[0] = cf.x(), out.centre[1] = cf.y(), out.centre[2] = cf.z();
     out.radius = round_up(w.sphere.radius + err);
-    out.r_min = std::max(0.0f, round_down(w.r_min));
-    out.r_max = std::isfinite(w.r_max) ? round_up(w.r_max) : std::numeric_limits<float>::infinity();
-    tree.depth_ = std::max<std::size_t>(tree.depth_, depth_of[q]);
+    out.r_min = w.r_min;
+    out.r_max = w.r_max;
     if (w.child_count == 0) {
-      out.first = static_cast<std::uint32_t>(w.triangle);
+      out.first = w.first;  // the triangle
       out.count = 0;
-      continue;
+    } else {
+      out.first = static_cast<std::uint32_t>(last - (w.first + w.child_count - 1));
+      out.count = w.child_count;
     }
-    out.first = static_cast<std::uint32_t>(order.size());
-    out.count = w.child_count;
-    for (std::uint32_t c = 0; c < w.child_count; ++c) {
-      order.push_back(b.pool[w.child_begin + c]);
-      depth_of.push_back(depth_of[q] + 1);
-    }
-    tree.nodes_.resize(order.size());
+  };
+  tree.nodes_.resize(total);
+  tree.levels_.resize(total);
+  place(level.front(), 0);
+  for (std::size_t p = 0; p < last; ++p) place(b.pool[p], last - p);
+  // Depth: parents come before their children, so one forward pass suffices.
+  std::vector<std::uint8_t> depth_of(total, 1);
+  tree.depth_ = 1;
+  for (std::size_t q = 0; q < total; ++q) {
+    const SphereNode& nd = tree.nodes_[q];
+    if (nd.is_leaf()) continue;
+    const auto child_depth = static_cast<std::uint8_t>(std::min(depth_of[q] + 1, 255));
+    for (std::uint32_t c = nd.first; c < nd.first + nd.count; ++c) depth_of[c] = child_depth;
+    tree.depth_ = std::max<std::size_t>(tree.depth_, child_depth);
   }
   tree.nodes_.shrink_to_fit();
   tree.levels_.shrink_to_fit();

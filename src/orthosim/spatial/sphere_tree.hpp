@@ -7,7 +7,7 @@
 // sphere; repeat until the level is used up, and levels until one root remains.
 //
 // What differs from the dissertation is only the memory layout and the fan-out: the nodes live
-// in one flat array in breadth-first order (every node's children contiguous, root at index 0),
+// in one flat array (root at index 0, every node's children contiguous and after their parent),
 // and a gathered group larger than `max_children` is split into a balanced subtree of
 // intermediate nodes (median splits along the longest axis), so that a near-contact pair never
 // has to test hundreds of children one by one. `max_children = 0` keeps the dissertation's flat
