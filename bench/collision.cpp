@@ -12,10 +12,12 @@
 // steps about the joint centre with the 0.1 mm touching threshold (stop at the first
 // impingement, as the ROM search does). FCL has no touching threshold: its sweep is run with
 // collide (penetration only) and with distance (d < 0.1 mm, the dissertation's semantics).
-// Counters `fcl_over_ours` give the ratio of FCL's CPU time to ours measured in this run.
+// Counters `fcl_over_ours` give the ratio of FCL's time to ours measured in this run: CPU time of
+// the query thread for queries and sweeps, wall time for the build (ours builds both bones at once).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <chrono>
 #include <ctime>
 #include <cmath>
 #include <map>
@@ -216,6 +218,13 @@ double cpu_now() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
+/// CPU time of the whole process (s), all threads.
+double process_cpu_now() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 double seconds_per_iteration(double total, benchmark::IterationCount n) { return total / static_cast<double>(n); }
 
 fcl::Transform3d to_fcl(const Iso& t) {
@@ -229,18 +238,22 @@ fcl::Transform3d to_fcl(const Iso& t) {
 
 void BM_Build_Ours(benchmark::State& state) {
   const Fixture& fx = fixture(state.range(0));
-  const auto t0 = cpu_now();
+  // Both bones at once, as `orthosim rom` and `impinge` build them (one per core): the
+  // benchmark is timed on the wall clock, and the CPU of all threads is a counter.
+  const auto wall0 = std::chrono::steady_clock::now();
+  const auto cpu0 = process_cpu_now();
   std::size_t bytes = 0;
   for (auto _ : state) {
-    auto p = oc::make_body(fx.pelvis, body_options(fx.centre));
-    auto f = oc::make_body(fx.femur, body_options(fx.centre));
-    bytes = p->tree().memory_bytes() + f->tree().memory_bytes();
-    benchmark::DoNotOptimize(p);
+    const auto bodies = oc::make_bodies(fx.pelvis, body_options(fx.centre), fx.femur, body_options(fx.centre));
+    bytes = bodies.pelvis->tree().memory_bytes() + bodies.femur->tree().memory_bytes();
+    benchmark::DoNotOptimize(&bodies);
   }
-  ours()[fx.name + "build"] = seconds_per_iteration(cpu_now() - t0, state.iterations());
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  ours()[fx.name + "build"] = seconds_per_iteration(wall, state.iterations());
   state.SetLabel(fx.name);
   const double facets = static_cast<double>(fx.pelvis.triangle_count() + fx.femur.triangle_count());
   state.counters["facets"] = facets;
+  state.counters["cpu_ms_all_threads"] = 1e3 * seconds_per_iteration(process_cpu_now() - cpu0, state.iterations());
   state.counters["tree_bytes_per_facet"] = static_cast<double>(bytes) / facets;
   const auto& lv = fx.p->tree().nodes_per_level();
   for (std::size_t i = 0; i < lv.size(); ++i) state.counters["pelvis_level" + std::to_string(i)] = static_cast<double>(lv[i]);
@@ -248,14 +261,15 @@ void BM_Build_Ours(benchmark::State& state) {
 
 void BM_Build_FCL(benchmark::State& state) {
   const Fixture& fx = fixture(state.range(0));
-  const auto t0 = cpu_now();
+  const auto wall0 = std::chrono::steady_clock::now();
   for (auto _ : state) {
     auto p = make_fcl(fx.pelvis);
     auto f = make_fcl(fx.femur);
     benchmark::DoNotOptimize(p);
   }
-  const double t = seconds_per_iteration(cpu_now() - t0, state.iterations());
-  state.counters["fcl_over_ours"] = t / ours()[fx.name + "build"];
+  // FCL builds on one thread: its wall time against ours.
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  state.counters["fcl_over_ours"] = seconds_per_iteration(wall, state.iterations()) / ours()[fx.name + "build"];
   state.SetLabel(fx.name);
 }
 
@@ -428,8 +442,8 @@ void BM_Sweep_FCL(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_Build_Ours)->DenseRange(0, 1)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Build_FCL)->DenseRange(0, 1)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_Build_Ours)->DenseRange(0, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Build_FCL)->DenseRange(0, 1)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
 BENCHMARK(BM_Collide_Ours)->ArgsProduct({{0, 1, 2}, {0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Collide_FCL)->ArgsProduct({{0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Distance_Ours)->ArgsProduct({{0, 1, 2}, {0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond);

@@ -92,8 +92,9 @@ void run(const ImpingeOptions& o) {
   }
 
   const auto t0 = std::chrono::steady_clock::now();
-  const auto pelvis = collision::make_body(pelvis_mesh, pelvis_options);
-  const auto femur = collision::make_body(femur_mesh, femur_options);
+  const collision::BodyPair bodies = collision::make_bodies(pelvis_mesh, pelvis_options, femur_mesh, femur_options);
+  const auto& pelvis = bodies.pelvis;
+  const auto& femur = bodies.femur;
   const auto t1 = std::chrono::steady_clock::now();
   const auto r = collision::collide(*pelvis, *femur, pose, rq);
   const auto t2 = std::chrono::steady_clock::now();

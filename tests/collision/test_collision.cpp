@@ -9,6 +9,7 @@
 #include "orthosim/geometry/bounding_sphere.hpp"
 
 #include "orthosim/collision/collision.hpp"
+#include "orthosim/core/error.hpp"
 #include "orthosim/geometry/closest_point_triangle.hpp"
 #include "orthosim/geometry/triangle_triangle.hpp"
 #include "test_meshes.hpp"
@@ -380,6 +381,41 @@ TEST(Collision, SignedDistanceToABodyIsNegativeInside) {
       EXPECT_GE(sd.distance, rad - r - 1e-9);
       EXPECT_LE(sd.distance, rad - in + 1e-9);
     }
+  }
+}
+
+TEST(Collision, BodiesBuiltTogetherEqualBodiesBuiltAlone) {
+  std::mt19937_64 rng(11);
+  const auto pm = test::lumpy_sphere(rng, V::Zero(), 25, 4, 1.5);
+  const auto fm = test::icosphere(V(0, 0, -3), 20, 4);
+  BodyOptions po, fo;
+  po.rotation_centre = V(0, 0, 1);
+  fo.rotation_centre = V(0, 0, -3);
+  const auto both = make_bodies(pm, po, fm, fo);
+  const auto p = make_body(pm, po), f = make_body(fm, fo);
+  auto same_tree = [](const spatial::SphereTree& x, const spatial::SphereTree& y) {
+    ASSERT_EQ(x.nodes().size(), y.nodes().size());
+    for (std::size_t i = 0; i < x.nodes().size(); ++i) {
+      const auto& a = x.nodes()[i];
+      const auto& b = y.nodes()[i];
+      ASSERT_TRUE(a.centre[0] == b.centre[0] && a.centre[1] == b.centre[1] && a.centre[2] == b.centre[2] &&
+                  a.radius == b.radius && a.r_min == b.r_min && a.r_max == b.r_max && a.first == b.first &&
+                  a.count == b.count)
+          << "node " << i;
+    }
+  };
+  same_tree(both.pelvis->tree(), p->tree());
+  same_tree(both.femur->tree(), f->tree());
+  // An input error of either bone reaches the caller; the pelvis's when both are bad.
+  const mesh::TriangleMesh empty;
+  EXPECT_THROW(make_bodies(pm, po, empty, fo), InputError);
+  BodyOptions bad = po;
+  bad.d0_mm = -1;
+  try {
+    make_bodies(pm, bad, empty, fo);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("d0"), std::string::npos) << e.what();
   }
 }
 

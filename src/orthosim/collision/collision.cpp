@@ -5,7 +5,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <unordered_set>
+
+#include <tbb/parallel_invoke.h>
 
 #include "orthosim/geometry/closest_point_triangle.hpp"
 #include "orthosim/geometry/triangle_triangle.hpp"
@@ -26,6 +29,31 @@ Body::Body(const mesh::TriangleMesh& mesh, const BodyOptions& options)
 
 std::shared_ptr<const Body> make_body(const mesh::TriangleMesh& mesh, const BodyOptions& options) {
   return std::make_shared<const Body>(mesh, options);
+}
+
+BodyPair make_bodies(const mesh::TriangleMesh& pelvis, const BodyOptions& pelvis_options,
+                     const mesh::TriangleMesh& femur, const BodyOptions& femur_options) {
+  BodyPair out;
+  // Errors are caught per task, so which one is reported does not depend on scheduling.
+  std::exception_ptr pelvis_error, femur_error;
+  tbb::parallel_invoke(
+      [&] {
+        try {
+          out.pelvis = make_body(pelvis, pelvis_options);
+        } catch (...) {
+          pelvis_error = std::current_exception();
+        }
+      },
+      [&] {
+        try {
+          out.femur = make_body(femur, femur_options);
+        } catch (...) {
+          femur_error = std::current_exception();
+        }
+      });
+  if (pelvis_error) std::rethrow_exception(pelvis_error);
+  if (femur_error) std::rethrow_exception(femur_error);
+  return out;
 }
 
 const Body::Topology& Body::topology() const {
@@ -187,19 +215,21 @@ struct PairTest {
   }
 
   bool may_touch(std::uint32_t p, std::uint32_t f, double margin) const {
+    return may_touch(p, f, pose.apply(fn[f].centre_d()), margin);
+  }
+  /// The same with femur node f's centre already in pelvis coordinates (`cf`): a descent that
+  /// splits the pelvis node tests every child against one femur node, so its centre is
+  /// transformed once, not once per child.
+  bool may_touch(std::uint32_t p, std::uint32_t f, const Eigen::Vector3d& cf, double margin) const {
     ++stats.node_pairs_tested;
     const SphereNode& a = pn[p];
     const SphereNode& b = fn[f];
-    if (slack >= 0) {
-      const double limit = margin + slack;
-      if (double(a.r_min) - double(b.r_max) > limit || double(b.r_min) - double(a.r_max) > limit) {
-        ++stats.radial_prunes;
-        return false;
-      }
-    }
-    const Eigen::Vector3d cf = pose.apply(b.centre_d());
+    // Both tests are evaluated and combined without branches (see the descent's stack).
+    const double limit = slack >= 0 ? margin + slack : kInf;
+    const bool radial_apart = (double(a.r_min) - double(b.r_max) > limit) | (double(b.r_min) - double(a.r_max) > limit);
+    stats.radial_prunes += radial_apart;
     const double rs = double(a.radius) + double(b.radius) + margin;
-    return (a.centre_d() - cf).squaredNorm() <= rs * rs;
+    return !radial_apart & ((a.centre_d() - cf).squaredNorm() <= rs * rs);
   }
 };
 
@@ -349,26 +379,44 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
     return hit && request.stop_at_first;
   };
 
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> stack;
-  stack.reserve(256);
-  if (test.may_touch(0, 0, thr)) stack.emplace_back(0u, 0u);
+  // A pair to visit, with the femur node's centre in pelvis coordinates (only the femur
+  // sphere centres are transformed, §5.2).
+  struct PendingPair {
+    std::uint32_t p, f;
+    Eigen::Vector3d femur_centre;
+  };
+  // A manual stack: the children of a node are tested in one loop and each passing pair is
+  // written unconditionally and kept by advancing `top` — no branch on the (unpredictable)
+  // outcome of each sphere test.
+  std::vector<PendingPair> stack(64);
+  std::size_t top = 0;
+  {
+    const Eigen::Vector3d c0 = pose.apply(fn[0].centre_d());
+    if (test.may_touch(0, 0, c0, thr)) stack[top++] = {0u, 0u, c0};
+  }
   bool stopped = false;
-  while (!stack.empty() && !stopped) {
-    const auto [p, f] = stack.back();
-    stack.pop_back();
-    const SphereNode& a = pn[p];
-    const SphereNode& b = fn[f];
+  while (top > 0 && !stopped) {
+    const PendingPair it = stack[--top];
+    const SphereNode& a = pn[it.p];
+    const SphereNode& b = fn[it.f];
     if (a.is_leaf() && b.is_leaf()) {
       stopped = narrow(a.first, b.first);
       continue;
     }
+    const bool split_pelvis = descend_pelvis(a, b, request.descent);
+    const std::uint32_t count = split_pelvis ? a.count : b.count;
+    if (stack.size() < top + count) stack.resize(2 * (top + count));
     // Children pushed in reverse so that they are visited in order (depth first, Fig. 5-6).
-    if (descend_pelvis(a, b, request.descent)) {
-      for (std::uint32_t c = a.first + a.count; c-- > a.first;)
-        if (test.may_touch(c, f, thr)) stack.emplace_back(c, f);
+    if (split_pelvis) {
+      for (std::uint32_t c = a.first + a.count; c-- > a.first;) {
+        stack[top] = {c, it.f, it.femur_centre};
+        top += test.may_touch(c, it.f, it.femur_centre, thr);
+      }
     } else {
-      for (std::uint32_t c = b.first + b.count; c-- > b.first;)
-        if (test.may_touch(p, c, thr)) stack.emplace_back(p, c);
+      for (std::uint32_t c = b.first + b.count; c-- > b.first;) {
+        stack[top] = {it.p, c, pose.apply(fn[c].centre_d())};
+        top += test.may_touch(it.p, c, stack[top].femur_centre, thr);
+      }
     }
   }
   if (!exact) {

@@ -155,6 +155,15 @@ class Body {
 /// Builds a body; the mesh is copied so the body owns everything it needs.
 std::shared_ptr<const Body> make_body(const mesh::TriangleMesh& mesh, const BodyOptions& options = {});
 
+struct BodyPair {
+  std::shared_ptr<const Body> pelvis, femur;
+};
+/// Builds both bones at once, one per core (each build is itself deterministic, so the bodies
+/// are the same as two make_body calls). An input error of either is rethrown, the pelvis's
+/// first when both fail.
+BodyPair make_bodies(const mesh::TriangleMesh& pelvis, const BodyOptions& pelvis_options,
+                     const mesh::TriangleMesh& femur, const BodyOptions& femur_options);
+
 /// Collision query between the pelvis and the femur posed by `pelvis_from_femur`.
 CollisionResult collide(const Body& pelvis, const Body& femur,
                         const Eigen::Isometry3d& pelvis_from_femur, const CollisionRequest& request);

@@ -72,8 +72,9 @@ std::unique_ptr<PreparedHip> prepare_hip(const mesh::TriangleMesh& pelvis, const
   // Rotations about the hip centre keep every point's distance from it: radial pruning.
   po.rotation_centre = h->model.frames.hip_centre_mm;
   fo.rotation_centre = h->model.frames.head_centre_mm;
-  h->pelvis_body = collision::make_body(pelvis, po);
-  h->femur_body = collision::make_body(femur, fo);
+  auto bodies = collision::make_bodies(pelvis, po, femur, fo);
+  h->pelvis_body = std::move(bodies.pelvis);
+  h->femur_body = std::move(bodies.femur);
   estimate_joint_radii(h->model, pelvis, femur);
   // Distance queries of the refinement stay below the joint space (see CollisionEvaluator).
   const double joint_space = h->model.acetabulum_radius_mm - h->model.head_radius_mm;
