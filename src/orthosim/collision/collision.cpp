@@ -214,20 +214,15 @@ struct PairTest {
     return std::max(d, radial);
   }
 
-  bool may_touch(std::uint32_t p, std::uint32_t f, double margin) const {
-    return may_touch(p, f, pose.apply(fn[f].centre_d()), margin);
-  }
-  /// The same with femur node f's centre already in pelvis coordinates (`cf`): a descent that
-  /// splits the pelvis node tests every child against one femur node, so its centre is
-  /// transformed once, not once per child.
-  bool may_touch(std::uint32_t p, std::uint32_t f, const Eigen::Vector3d& cf, double margin) const {
-    ++stats.node_pairs_tested;
-    const SphereNode& a = pn[p];
-    const SphereNode& b = fn[f];
-    // Both tests are evaluated and combined without branches (see the descent's stack).
-    const double limit = slack >= 0 ? margin + slack : kInf;
-    const bool radial_apart = (double(a.r_min) - double(b.r_max) > limit) | (double(b.r_min) - double(a.r_max) > limit);
-    stats.radial_prunes += radial_apart;
+  /// May nodes a (pelvis) and b (femur, centre `cf` already in pelvis coordinates) come
+  /// within `margin`? `radial_limit` is margin + slack (+inf without radial pruning). Both tests
+  /// are evaluated and combined without branches (see the descent's stack); a radial rejection
+  /// is added to `radial_prunes`.
+  static bool may_touch(const SphereNode& a, const SphereNode& b, const Eigen::Vector3d& cf, double margin,
+                        double radial_limit, std::uint64_t& radial_prunes) {
+    const bool radial_apart = (double(a.r_min) - double(b.r_max) > radial_limit) |
+                              (double(b.r_min) - double(a.r_max) > radial_limit);
+    radial_prunes += radial_apart;
     const double rs = double(a.radius) + double(b.radius) + margin;
     return !radial_apart & ((a.centre_d() - cf).squaredNorm() <= rs * rs);
   }
@@ -314,7 +309,6 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
   const auto& pn = pelvis.tree().nodes();
   const auto& fn = femur.tree().nodes();
   const double slack = radial_slack(pelvis, femur, pelvis_from_femur, request.use_radial_pruning);
-  PairTest test{pn, fn, pose, slack, result.stats};
   const bool exact = request.mode == NarrowPhase::exact;
   const bool need_crossings = exact && (request.want_penetration_depth || request.want_distance);
   std::vector<CrossingPair> crossings;
@@ -390,9 +384,12 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
   // outcome of each sphere test.
   std::vector<PendingPair> stack(64);
   std::size_t top = 0;
+  // Counted in locals (kept in registers) and added to the result once.
+  std::uint64_t tested = 1, radial_prunes = 0;
+  const double radial_limit = slack >= 0 ? thr + slack : kInf;
   {
     const Eigen::Vector3d c0 = pose.apply(fn[0].centre_d());
-    if (test.may_touch(0, 0, c0, thr)) stack[top++] = {0u, 0u, c0};
+    if (PairTest::may_touch(pn[0], fn[0], c0, thr, radial_limit, radial_prunes)) stack[top++] = {0u, 0u, c0};
   }
   bool stopped = false;
   while (top > 0 && !stopped) {
@@ -405,20 +402,24 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
     }
     const bool split_pelvis = descend_pelvis(a, b, request.descent);
     const std::uint32_t count = split_pelvis ? a.count : b.count;
+    tested += count;
     if (stack.size() < top + count) stack.resize(2 * (top + count));
     // Children pushed in reverse so that they are visited in order (depth first, Fig. 5-6).
     if (split_pelvis) {
       for (std::uint32_t c = a.first + a.count; c-- > a.first;) {
         stack[top] = {c, it.f, it.femur_centre};
-        top += test.may_touch(c, it.f, it.femur_centre, thr);
+        top += PairTest::may_touch(pn[c], b, it.femur_centre, thr, radial_limit, radial_prunes);
       }
     } else {
       for (std::uint32_t c = b.first + b.count; c-- > b.first;) {
-        stack[top] = {it.p, c, pose.apply(fn[c].centre_d())};
-        top += test.may_touch(it.p, c, stack[top].femur_centre, thr);
+        const SphereNode& child = fn[c];
+        stack[top] = {it.p, c, pose.apply(child.centre_d())};
+        top += PairTest::may_touch(a, child, stack[top].femur_centre, thr, radial_limit, radial_prunes);
       }
     }
   }
+  result.stats.node_pairs_tested += tested;
+  result.stats.radial_prunes += radial_prunes;
   if (!exact) {
     // Per pelvis vertex: its closest tested femur triangle decides (ties: lower triangle id).
     std::sort(seed_records.begin(), seed_records.end(), [](const SeedRecord& x, const SeedRecord& y) {
