@@ -136,8 +136,10 @@ ImpingementVerification run_impingement_verification(const VerificationPhantom& 
     throw InputError("verify impingement", "tracking noise must be ≥ 0 and the marker lever > 0");
   collision::BodyOptions bo;
   bo.rotation_centre = Eigen::Vector3d::Zero();  // the shaft rotates about the phantom's centre
-  const auto base = collision::make_body(ph.base, bo);
-  const auto shaft = collision::make_body(ph.shaft, bo);
+  // The spiked base plays the pelvis, the shaft the femur.
+  const auto bodies = collision::make_bodies(ph.base, bo, ph.shaft, bo);
+  const auto& base = bodies.pelvis;
+  const auto& shaft = bodies.femur;
   collision::CollisionRequest rq;
   rq.mode = o.seed_mode ? collision::NarrowPhase::seed : collision::NarrowPhase::exact;
   rq.touching_threshold_mm = o.threshold_mm;
