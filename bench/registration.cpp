@@ -11,6 +11,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <tbb/global_control.h>
+
 #include <open3d/geometry/KDTreeFlann.h>
 #include <open3d/geometry/PointCloud.h>
 #include <open3d/pipelines/registration/TransformationEstimation.h>
@@ -248,6 +250,19 @@ void BM_StudyOurs(benchmark::State& state) {
   state.SetLabel(s.source);
 }
 BENCHMARK(BM_StudyOurs)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+
+// The same study on one TBB thread: its wall time is the study's CPU cost, free of idle
+// workers spinning (which the all-thread CPU counter above includes) and of how the other
+// core happens to be loaded; with BM_StudyOurs it shows how well the two cores are used.
+void BM_StudyOursOneThread(benchmark::State& state) {
+  Setup& s = setup();
+  const SimulationParameters p = study_parameters();
+  SimulationSummary summary;
+  tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+  for (auto _ : state) summary = run_simulation(*s.surface, s.pattern, s.targets, p);
+  report(state, summary);
+}
+BENCHMARK(BM_StudyOursOneThread)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 
 void BM_StudyOpen3D(benchmark::State& state) {
   Setup& s = setup();

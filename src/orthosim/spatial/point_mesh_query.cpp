@@ -134,6 +134,53 @@ PointMeshQuery::PointMeshQuery(const mesh::TriangleMesh& mesh, std::span<const s
     triangle_of_slot_[s] = selected[i];
     slot_of_triangle_[static_cast<std::size_t>(selected[i])] = static_cast<std::int32_t>(s);
   }
+  // The coins of SlotBound, grown by a slack far above the rounding of the bound's own
+  // arithmetic (≈ 1e-16 relative) and far below any distance that matters.
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d hi = -lo;
+  for (const Corners& c : corners_) {
+    lo = lo.cwiseMin(c.a).cwiseMin(c.b).cwiseMin(c.c);
+    hi = hi.cwiseMax(c.a).cwiseMax(c.b).cwiseMax(c.c);
+  }
+  const double slack = 1e-9 * (1.0 + std::max(lo.cwiseAbs().maxCoeff(), hi.cwiseAbs().maxCoeff()));
+  bounds_.resize(corners_.size());
+  for (std::size_t s = 0; s < corners_.size(); ++s) {
+    const Corners& c = corners_[s];
+    const Eigen::Vector3d centre = (c.a + c.b + c.c) / 3.0;
+    const Eigen::Vector3d cross = (c.b - c.a).cross(c.c - c.a);
+    const double area2 = cross.norm();
+    const Eigen::Vector3d n = area2 > 0.0 && std::isfinite(area2) ? Eigen::Vector3d(cross / area2) : Eigen::Vector3d::Zero();
+    double r = 0, t = 0;
+    for (const Eigen::Vector3d* x : {&c.a, &c.b, &c.c}) {
+      r = std::max(r, (*x - centre).norm());
+      t = std::max(t, std::abs(n.dot(*x - centre)));
+    }
+    SlotBound& b = bounds_[s];
+    for (int k = 0; k < 3; ++k) {
+      b.s[k] = centre[k];
+      b.n[k] = n[k];
+    }
+    b.r = r + slack;
+    b.t = t + slack;
+  }
+}
+
+inline bool PointMeshQuery::farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2) {
+  const double vx = p.x() - b.s[0], vy = p.y() - b.s[1], vz = p.z() - b.s[2];
+  const double v2 = vx * vx + vy * vy + vz * vz;
+  // The ball of radius r about s (no square root): |v| − r > best.
+  const double reach = best_d + b.r;
+  if (v2 > reach * reach) return true;
+  // The coin: off its faces by |α| − t, off its rim by |w| − r.
+  const double alpha = vx * b.n[0] + vy * b.n[1] + vz * b.n[2];
+  const double off_face = std::max(0.0, std::abs(alpha) - b.t);
+  const double w2 = std::max(0.0, v2 - alpha * alpha);
+  double lb2 = off_face * off_face;
+  if (w2 > b.r * b.r) {
+    const double off_rim = std::sqrt(w2) - b.r;
+    lb2 += off_rim * off_rim;
+  }
+  return lb2 > best2;
 }
 
 void PointMeshQuery::build(std::vector<std::int32_t>& order, const std::vector<Eigen::Vector3d>& centroids,
@@ -404,15 +451,33 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
     list = cell.entries.load(std::memory_order_acquire);
   }
   if (list == Grid::outside()) return closest_point(p, hint);
-  const std::uint32_t count = cell.count;
+  return scan_cell(p, centre, list, cell.count, g.slack, hint);
+}
+
+// The answer is the first entry, in list order, at the least computed distance — as if every
+// entry were tested with a strict "closer than the best so far". Two bounds skip entries that
+// cannot be that one: the hint's distance u (an upper bound on the least; typically the
+// previous ICP iteration's triangle, still the closest or nearly so) and the best so far b.
+// An entry whose lower bound exceeds min(u, b) is strictly farther than the least: skipping it
+// changes nothing, not even which of several equally close triangles wins (the hint only
+// bounds, it never wins by being tested first).
+[[gnu::flatten]] MeshPointResult PointMeshQuery::scan_cell(const Eigen::Vector3d& p, const Eigen::Vector3d& centre,
+                                                          const GridEntry* list, std::uint32_t count, double slack,
+                                                          std::int32_t hint) const {
   const double delta = (p - centre).norm();
+  double bound2 = std::numeric_limits<double>::infinity();
+  if (contains_triangle(hint)) {
+    const Corners& t = corners_[static_cast<std::size_t>(slot_of_triangle_[static_cast<std::size_t>(hint)])];
+    bound2 = geometry::closest_point_on_triangle(p, t.a, t.b, t.c).squared_distance;
+  }
+  double bound = std::sqrt(bound2);
   MeshPointResult best;
-  double best_d = std::numeric_limits<double>::infinity();
   std::int32_t best_slot = -1;
   for (std::uint32_t e = 0; e < count; ++e) {
-    const Grid::Entry entry = list[e];
+    const GridEntry entry = list[e];
     // |p − T| ≥ |c − T| − |p − c|: this triangle and every later one (sorted) are farther.
-    if (static_cast<double>(entry.lower) - delta > best_d + g.slack) break;
+    if (static_cast<double>(entry.lower) - delta > bound + slack) break;
+    if (farther_than(bounds_[static_cast<std::size_t>(entry.slot)], p, bound, bound2)) continue;
     const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
     const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
     if (r.squared_distance < best.squared_distance) {
@@ -420,7 +485,10 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
       best.squared_distance = r.squared_distance;
       best.feature = r.feature;
       best_slot = entry.slot;
-      best_d = std::sqrt(r.squared_distance);
+      if (r.squared_distance < bound2) {
+        bound2 = r.squared_distance;
+        bound = std::sqrt(bound2);
+      }
     }
   }
   best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];
@@ -447,7 +515,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
   }
 }
 
-MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult best,
+[[gnu::flatten]] MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult best,
                                        std::int32_t skip_slot) const {
   struct Entry {
     std::int32_t node;
@@ -456,6 +524,7 @@ MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult
   Entry stack[128];  // depth ≤ log2(n) + 1 with median splits; 128 is far beyond any mesh
   int top = 0;
   std::int32_t best_slot = skip_slot;
+  double best_d = std::sqrt(best.squared_distance);
   stack[top++] = {0, box_distance2(nodes_[0].lo, nodes_[0].hi, p)};
   while (top > 0) {
     const Entry e = stack[--top];
@@ -464,6 +533,7 @@ MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult
     if (node.count > 0) {
       for (std::int32_t s = node.first; s < node.first + node.count; ++s) {
         if (s == skip_slot) continue;
+        if (farther_than(bounds_[static_cast<std::size_t>(s)], p, best_d, best.squared_distance)) continue;
         const Corners& c = corners_[static_cast<std::size_t>(s)];
         const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
         if (r.squared_distance < best.squared_distance) {
@@ -471,6 +541,7 @@ MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult
           best.squared_distance = r.squared_distance;
           best.feature = r.feature;
           best_slot = s;
+          best_d = std::sqrt(r.squared_distance);
         }
       }
       continue;

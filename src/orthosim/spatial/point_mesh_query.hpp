@@ -98,7 +98,9 @@ class PointMeshQuery {
   /// The same answer as closest_point(p, hint) (up to ties between equally close triangles),
   /// through the candidate grid when `p` lies in a listed cell, else through the hierarchy.
   /// The grid's frame is made on the first call and each cell's list on the first query in it
-  /// (thread-safe; shared by copies of this object); `hint` is used only by the fallback.
+  /// (thread-safe; shared by copies of this object). In a listed cell `hint` only bounds the
+  /// search (its distance prunes the list) and never changes the answer, not even among ties;
+  /// the fallback is warm-started from it.
   MeshPointResult closest_point_near(const Eigen::Vector3d& p, std::int32_t hint = -1) const;
 
   /// Makes the candidate grid's frame (bounds, cell size, empty cells) if not made yet.
@@ -121,6 +123,20 @@ class PointMeshQuery {
   struct Corners {
     Eigen::Vector3d a, b, c;
   };
+  /// A cheap lower bound on the distance to a slot's triangle, tested before the exact
+  /// Voronoi-region test (most candidates of a query are rejected by it). The triangle lies in
+  /// the "coin" {s + α·n + w : w ⊥ n, |α| ≤ t, |w| ≤ r} (s its centroid, n its unit normal,
+  /// r the largest corner distance from s, t the rounding-level thickness; both grown by the
+  /// slack), so the distance from p to the coin, sqrt(max(0, |α_p| − t)² + max(0, |w_p| − r)²),
+  /// never exceeds the distance to the triangle. A rejected triangle is strictly farther than
+  /// the current best, so it could not have won: the answers (and, among equally close
+  /// triangles, which one wins) are those of testing every candidate.
+  struct alignas(64) SlotBound {
+    double s[3];
+    double n[3];  ///< zero for a degenerate triangle: the coin is then the ball of radius r
+    double r, t;
+  };
+  static bool farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2);
 
   void build(std::vector<std::int32_t>& order, const std::vector<Eigen::Vector3d>& centroids,
              int leaf_size);
@@ -132,12 +148,15 @@ class PointMeshQuery {
   std::unique_ptr<Grid> build_grid() const;
   struct GridEntry;
   const GridEntry* build_cell(const Grid& g, const Eigen::Vector3d& centre, std::uint32_t& count) const;
+  MeshPointResult scan_cell(const Eigen::Vector3d& p, const Eigen::Vector3d& centre, const GridEntry* list,
+                            std::uint32_t count, double slack, std::int32_t hint) const;
 
   PointMeshQueryOptions options_;
   std::shared_ptr<GridState> grid_state_;  ///< built lazily; immutable once built
 
   std::vector<Node> nodes_;
   std::vector<Corners> corners_;            ///< in leaf (slot) order
+  std::vector<SlotBound> bounds_;           ///< in slot order
   std::vector<std::int32_t> triangle_of_slot_;
   std::vector<std::int32_t> slot_of_triangle_;  ///< −1 when the triangle is not in the query
 };
