@@ -259,7 +259,16 @@ void BM_StudyOursOneThread(benchmark::State& state) {
   const SimulationParameters p = study_parameters();
   SimulationSummary summary;
   tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
-  for (auto _ : state) summary = run_simulation(*s.surface, s.pattern, s.targets, p);
+  // The first study also fills the candidate grid's lists (when no earlier benchmark of this
+  // run did): its time is the cold cost, the later ones the warm cost.
+  std::vector<double> seconds;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    summary = run_simulation(*s.surface, s.pattern, s.targets, p);
+    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  state.counters["first_s"] = seconds.front();
+  state.counters["last_s"] = seconds.back();
   report(state, summary);
 }
 BENCHMARK(BM_StudyOursOneThread)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);

@@ -33,6 +33,13 @@ inline float float_below(double x) {
   if (static_cast<double>(f) > x) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
   return f;
 }
+
+// Smallest float not below x.
+inline float float_above(double x) {
+  float f = static_cast<float>(x);
+  if (static_cast<double>(f) < x) f = std::nextafter(f, std::numeric_limits<float>::infinity());
+  return f;
+}
 }  // namespace
 
 // The candidate grid: a dense array of cells over the bounding box grown by the band, each
@@ -40,9 +47,14 @@ inline float float_below(double x) {
 // ever built). Cell (i, j, k) is the box origin + cell·[i, i+1]×[j, j+1]×[k, k+1] at index
 // (k·n1 + j)·n0 + i. A list depends only on its cell, never on which query or thread built it,
 // so answers do not depend on the order of queries or on the thread count.
+// An entry carries its triangle's bounding ball relative to the cell's centre, so that a query
+// rejects most entries from the list it reads in order anyway (24 bytes, ~2.7 per cache line)
+// instead of loading each triangle's own data from a random place.
 struct PointMeshQuery::GridEntry {
   std::int32_t slot;
-  float lower;  ///< distance from the cell's centre to the triangle, rounded down
+  float lower;   ///< distance from the cell's centre to the triangle, rounded down
+  float ball[3]; ///< centre of a ball holding the triangle, relative to the cell's centre
+  float radius;  ///< its radius, rounded up (and grown by the slack)
 };
 
 struct PointMeshQuery::Grid {
@@ -395,6 +407,8 @@ const PointMeshQuery::Grid::Entry* PointMeshQuery::build_cell(const Grid& g, con
       const Eigen::Vector3d thi = t.a.cwiseMax(t.b).cwiseMax(t.c);
       const Eigen::Vector3d gap = (tlo - bhi).cwiseMax(blo - thi).cwiseMax(0.0);
       if (gap.squaredNorm() > u * u) continue;
+      // Farther than the radius for certain: it would fail the exact test below too.
+      if (farther_than(bounds_[static_cast<std::size_t>(s)], centre, radius, radius2)) continue;
       const double d2 = geometry::closest_point_on_triangle(centre, t.a, t.b, t.c).squared_distance;
       if (d2 > radius2) continue;
       found.emplace_back(std::sqrt(d2), s);
@@ -402,7 +416,19 @@ const PointMeshQuery::Grid::Entry* PointMeshQuery::build_cell(const Grid& g, con
   }
   std::sort(found.begin(), found.end());
   auto* list = new Grid::Entry[found.size()];
-  for (std::size_t k = 0; k < found.size(); ++k) list[k] = {found[k].second, float_below(found[k].first)};
+  for (std::size_t k = 0; k < found.size(); ++k) {
+    const std::int32_t slot = found[k].second;
+    const SlotBound& b = bounds_[static_cast<std::size_t>(slot)];
+    Grid::Entry& e = list[k];
+    e.slot = slot;
+    e.lower = float_below(found[k].first);
+    // The ball's centre is whatever the float offset says; the radius is measured from it.
+    for (int a = 0; a < 3; ++a) e.ball[a] = static_cast<float>(b.s[a] - centre[a]);
+    const Eigen::Vector3d ball = centre + Eigen::Vector3d(e.ball[0], e.ball[1], e.ball[2]);
+    const Corners& t = corners_[static_cast<std::size_t>(slot)];
+    const double r = std::max({(t.a - ball).norm(), (t.b - ball).norm(), (t.c - ball).norm()});
+    e.radius = float_above(r + g.slack);
+  }
   count = static_cast<std::uint32_t>(found.size());
   return list;
 }
@@ -424,11 +450,21 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
   if (list == nullptr) {
     // A point this far from the surface puts the centre beyond the band (d_c ≥ d(p) − h): the
     // cell is outside without a search of its own, and the point's answer is the hierarchy's.
-    const MeshPointResult direct = closest_point(p, hint);
-    if (std::sqrt(direct.squared_distance) > g.band + g.half_diagonal + g.slack) {
-      const Grid::Entry* expected = nullptr;
-      cell.entries.compare_exchange_strong(expected, Grid::outside(), std::memory_order_acq_rel);
-      return direct;
+    // When the hint's distance already shows the point near, that search would be wasted: the
+    // cell is built (and found outside or not from its centre alone, which is the same verdict).
+    const double near = g.band + g.half_diagonal + g.slack;
+    bool maybe_far = true;
+    if (contains_triangle(hint)) {
+      const Corners& t = corners_[static_cast<std::size_t>(slot_of_triangle_[static_cast<std::size_t>(hint)])];
+      maybe_far = geometry::closest_point_on_triangle(p, t.a, t.b, t.c).squared_distance > near * near;
+    }
+    if (maybe_far) {
+      const MeshPointResult direct = closest_point(p, hint);
+      if (std::sqrt(direct.squared_distance) > near) {
+        const Grid::Entry* expected = nullptr;
+        cell.entries.compare_exchange_strong(expected, Grid::outside(), std::memory_order_acq_rel);
+        return direct;
+      }
     }
     const Grid::Entry* expected = nullptr;
     if (cell.entries.compare_exchange_strong(expected, Grid::building(), std::memory_order_acq_rel)) {
@@ -464,7 +500,8 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
 [[gnu::flatten]] MeshPointResult PointMeshQuery::scan_cell(const Eigen::Vector3d& p, const Eigen::Vector3d& centre,
                                                           const GridEntry* list, std::uint32_t count, double slack,
                                                           std::int32_t hint) const {
-  const double delta = (p - centre).norm();
+  const Eigen::Vector3d q = p - centre;
+  const double delta = q.norm();
   double bound2 = std::numeric_limits<double>::infinity();
   if (contains_triangle(hint)) {
     const Corners& t = corners_[static_cast<std::size_t>(slot_of_triangle_[static_cast<std::size_t>(hint)])];
@@ -477,6 +514,10 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
     const GridEntry entry = list[e];
     // |p − T| ≥ |c − T| − |p − c|: this triangle and every later one (sorted) are farther.
     if (static_cast<double>(entry.lower) - delta > bound + slack) break;
+    // The entry's ball, then the triangle's coin: |p − T| ≥ |p − ball| − radius.
+    const double bx = q.x() - entry.ball[0], by = q.y() - entry.ball[1], bz = q.z() - entry.ball[2];
+    const double reach = bound + static_cast<double>(entry.radius);
+    if (bx * bx + by * by + bz * bz > reach * reach) continue;
     if (farther_than(bounds_[static_cast<std::size_t>(entry.slot)], p, bound, bound2)) continue;
     const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
     const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);

@@ -53,7 +53,7 @@ struct NeighbourhoodCache {
 };
 
 struct PointMeshQueryOptions {
-  int leaf_size = 4;  ///< triangles per leaf at most
+  int leaf_size = 32;  ///< triangles per leaf at most
   /// Candidate grid (closest_point_near): cell edge in mm; 0 = the triangles' mean edge length.
   /// The cell grows if the grid over the bounding box would exceed `grid_max_cells`.
   double grid_cell_mm = 0;
