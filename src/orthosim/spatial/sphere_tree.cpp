@@ -283,11 +283,12 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
   // Layout: root at 0, every node's children contiguous and after their parent. The child
   // lists in `pool` already hold every node but the root exactly once, each list contiguous, and
   // a parent's own entry is appended after its children's list (a parent is made after its
-  // children). Reading the pool backwards therefore gives such a layout directly: pool position
-  // p becomes node pool.size() − p, in one sequential pass instead of a pointer-chasing
-  // breadth-first walk (which took a fifth of the build).
+  // children). Placing the lists in reverse order of the pool (each list keeping its own order,
+  // which the depth-first descent visits) therefore gives such a layout in one pass over the
+  // pool instead of a pointer-chasing breadth-first walk (which took a fifth of the build).
   const std::size_t total = b.pool.size() + 1;
   const std::size_t last = b.pool.size();
+  auto first_of = [&](const WorkNode& w) { return static_cast<std::uint32_t>(last - (w.first + w.child_count - 1)); };
   auto place = [&](const WorkNode& w, std::size_t index) {
     SphereNode& out = tree.nodes_[index];
     tree.levels_[index] = w.level;
@@ -301,14 +302,21 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
       out.first = w.first;  // the triangle
       out.count = 0;
     } else {
-      out.first = static_cast<std::uint32_t>(last - (w.first + w.child_count - 1));
+      out.first = first_of(w);
       out.count = w.child_count;
     }
   };
   tree.nodes_.resize(total);
   tree.levels_.resize(total);
-  place(level.front(), 0);
-  for (std::size_t p = 0; p < last; ++p) place(b.pool[p], last - p);
+  auto place_children = [&](const WorkNode& w) {
+    const std::uint32_t first = first_of(w);
+    for (std::uint32_t k = 0; k < w.child_count; ++k) place(b.pool[w.first + k], first + k);
+  };
+  const WorkNode& root = level.front();
+  place(root, 0);
+  if (root.child_count > 0) place_children(root);
+  for (const WorkNode& w : b.pool)
+    if (w.child_count > 0) place_children(w);
   // Depth: parents come before their children, so one forward pass suffices.
   std::vector<std::uint8_t> depth_of(total, 1);
   tree.depth_ = 1;
