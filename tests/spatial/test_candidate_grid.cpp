@@ -152,6 +152,57 @@ TEST(CandidateGrid, FlatSurfaceWithTies) {
   }
 }
 
+TEST(CandidateGrid, HintOnlyBoundsTheScan) {
+  // In a listed cell the hint's distance only prunes the list: the answer — triangle, point and
+  // feature to the last bit, ties between equally close triangles included — is the one
+  // without a hint, for good hints (a neighbour), poor ones (far away) and invalid ones.
+  const auto m = orthosim::test::make_height_field([](double x, double y) { return 0.1 * std::round(x) + 0.05 * y * y; },
+                                                   -8, 8, -8, 8, 16);
+  PointMeshQueryOptions o;
+  o.grid_band_mm = 3.0;  // every point below is in a listed cell
+  const PointMeshQuery q(m, {}, o);
+  auto rng = orthosim::make_stream_rng(18, 0);
+  const auto n = static_cast<std::int32_t>(m.triangle_count());
+  for (int i = 0; i < 1500; ++i) {
+    Vector3d p(-7 + 14.0 * orthosim::uniform01(rng), -7 + 14.0 * orthosim::uniform01(rng), 0.0);
+    if (i % 4 == 0) p.x() = std::round(p.x());  // above shared edges: ties
+    if (i % 8 == 0) p.y() = std::round(p.y());  // above shared vertices
+    p.z() = 0.1 * std::round(p.x()) + 0.05 * p.y() * p.y() + 0.8 * orthosim::standard_normal(rng) / 3.0;
+    const MeshPointResult plain = q.closest_point_near(p);
+    const std::int32_t near_hint = plain.triangle;
+    const std::int32_t far_hint = static_cast<std::int32_t>(orthosim::uniform01(rng) * n) % n;
+    for (std::int32_t hint : {near_hint, far_hint, std::int32_t{-1}, n + 5}) {
+      const MeshPointResult h = q.closest_point_near(p, hint);
+      EXPECT_EQ(h.triangle, plain.triangle) << i << " hint " << hint;
+      EXPECT_EQ(h.point, plain.point) << i;
+      EXPECT_EQ(h.squared_distance, plain.squared_distance) << i;
+      EXPECT_EQ(h.feature, plain.feature) << i;
+    }
+    expect_exact(m, plain, p);
+  }
+}
+
+TEST(CandidateGrid, DegenerateTrianglesKeepTheBoundsExact) {
+  // Zero-area triangles (collinear corners, a repeated corner) have no normal: their coin
+  // bound falls back to the ball, which must still never exceed the true distance.
+  auto m = orthosim::test::make_bumpy_sphere(20.0, 24, 16);
+  const auto v0 = static_cast<std::int32_t>(m.vertices.size());
+  m.vertices.push_back(Vector3d(30, 0, 0));
+  m.vertices.push_back(Vector3d(32, 1, 0));
+  m.vertices.push_back(Vector3d(34, 2, 0));  // collinear with the two before
+  m.vertices.push_back(Vector3d(0, 30, 1));
+  m.triangles.push_back({v0, v0 + 1, v0 + 2});
+  m.triangles.push_back({v0 + 3, v0 + 3, v0});
+  m.triangles.push_back({v0 + 3, v0 + 3, v0 + 3});
+  const PointMeshQuery q(m);
+  auto rng = orthosim::make_stream_rng(19, 0);
+  for (int i = 0; i < 600; ++i) {
+    const Vector3d p = (i % 2 ? Vector3d(32, 1, 0) : Vector3d(0, 30, 1)) + gaussian(rng, 2.0);
+    expect_exact(m, q.closest_point(p), p);
+    expect_exact(m, q.closest_point_near(p), p);
+  }
+}
+
 TEST(CandidateGrid, CellGrowsToTheCellBudget) {
   const auto m = orthosim::test::make_bumpy_sphere(25.0, 24, 16);
   PointMeshQueryOptions o;
