@@ -53,7 +53,10 @@ struct NeighbourhoodCache {
 };
 
 struct PointMeshQueryOptions {
-  int leaf_size = 32;  ///< triangles per leaf at most
+  /// Triangles per leaf at most. A leaf's triangles are screened by their coins (cheap,
+  /// contiguous), so big leaves (fewer node loads) pay: on the phantom femur's ROI 32 measured
+  /// ≈ 15% faster per registration study than 4, 16 and 64 within noise of 32.
+  int leaf_size = 32;
   /// Candidate grid (closest_point_near): cell edge in mm; 0 = the triangles' mean edge length.
   /// The cell grows if the grid over the bounding box would exceed `grid_max_cells`.
   double grid_cell_mm = 0;
@@ -61,7 +64,9 @@ struct PointMeshQueryOptions {
   /// queries elsewhere fall back to the hierarchy. ICP's points spend almost every iteration
   /// within the digitisation noise (σ ≈ 0.65 mm, eq. 4-1) of the surface. On the phantom
   /// femur 1.0–2.0 mm measured within noise of each other (1.28–1.44 s CPU per CLI study),
-  /// 3 mm slower (far cells are visited too rarely to repay their lists).
+  /// 3 mm slower (far cells are visited too rarely to repay their lists). Measured again with
+  /// the coin bounds (2026-12-14, one-thread study): 3 mm and 6 mm make a warm study (lists
+  /// already built) 0–20% faster but the first study 30–115% slower.
   double grid_band_mm = 1.5;
   std::size_t grid_max_cells = std::size_t{1} << 21;  ///< 16 bytes each
 };
