@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "command.hpp"
+#include "orthosim/core/json_input.hpp"
 #include "orthosim/anatomy/frames.hpp"
 #include "orthosim/anatomy/landmarks.hpp"
 #include "orthosim/collision/collision.hpp"
@@ -37,12 +38,7 @@ struct ImpingeOptions {
 
 /// POSE.json: {"pelvis_from_femur": [[4 numbers] x 4]} (row-major, mm).
 Eigen::Isometry3d read_pose(const std::string& path) {
-  nlohmann::json doc;
-  try {
-    doc = nlohmann::json::parse(read_file(path));
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError(path, std::string("not valid JSON: ") + e.what());
-  }
+  const nlohmann::json doc = parse_json_input(read_file(path), path);
   if (!doc.is_object() || !doc.contains("pelvis_from_femur"))
     throw InputError(path, "missing \"pelvis_from_femur\" (a 4x4 row-major matrix, mm)");
   return parse_matrix4_json(doc["pelvis_from_femur"], path);

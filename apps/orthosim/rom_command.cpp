@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "command.hpp"
+#include "orthosim/core/json_input.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/provenance.hpp"
@@ -63,12 +64,8 @@ void run_rom(const RomArgs& a) {
   if (!a.map.empty()) map_axes = rom::parse_map_spec(a.map, "--map");
   std::optional<std::vector<rom::TableRow>> compare_rows;
   if (!a.compare.empty()) {
-    nlohmann::json doc;
-    try {
-      doc = nlohmann::json::parse(read_file(a.compare));
-    } catch (const nlohmann::json::parse_error& e) {
-      throw InputError(a.compare, std::string("invalid JSON: ") + e.what());
-    }
+    // Strict reader: a number beyond double or a duplicate key is the file's defect (exit 2).
+    const nlohmann::json doc = parse_json_input(read_file(a.compare), a.compare);
     compare_rows = rom::table_rows(doc, a.compare);
   }
 

@@ -63,6 +63,16 @@ TEST_F(ImpingeCli, BadInputExitsTwoWithOneLine) {
   r = test::run_cli(args("--pelvis-from-femur " + (dir / "bad.json").string()));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("bad.json"), std::string::npos) << r.err;
+  // A number beyond double and a duplicate key are defects of the pose file, not internal errors.
+  std::ofstream(dir / "huge.json") << "{\"pelvis_from_femur\": [[1,0,0,1e400],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}";
+  r = test::run_cli(args("--pelvis-from-femur " + (dir / "huge.json").string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(r.err.rfind("orthosim: error: " + (dir / "huge.json").string() + ": not valid JSON", 0), 0u) << r.err;
+  std::ofstream(dir / "twice.json") << "{\"pelvis_from_femur\": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "
+                                       "\"pelvis_from_femur\": [[1,0,0,5],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}";
+  r = test::run_cli(args("--pelvis-from-femur " + (dir / "twice.json").string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("duplicate key \"pelvis_from_femur\""), std::string::npos) << r.err;
   r = test::run_cli("impinge --pelvis " + (dir / "missing.stl").string() + " --femur " + (dir / "femur.stl").string());
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("missing.stl"), std::string::npos) << r.err;

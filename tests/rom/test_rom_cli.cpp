@@ -2,6 +2,8 @@
 // ROM is known in closed form (synthetic_hip.hpp), and every bad input of the issue.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <filesystem>
 #include <fmt/format.h>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -97,6 +99,25 @@ TEST(RomCli, RightHipAndMovedHipGiveTheSameRom) {
     EXPECT_NEAR(motion(docs[2], name)["rom_deg"].get<double>(), left, 0.05) << name;
     EXPECT_EQ(motion(docs[1], name)["impingement"]["clock"], motion(docs[0], name)["impingement"]["clock"]) << name;
   }
+}
+
+TEST(RomCli, CompareFileWithANumberBeyondDoubleIsAnInputError) {
+  // Found in session 2: nlohmann::json throws out_of_range (not parse_error) for 1e400, which
+  // escaped as an internal error. Now exit 2, one line naming the file; nothing is written.
+  TempDir d;
+  test::write_hip(test::make_synthetic_hip(), d.path());
+  std::ofstream(d / "previous.json") << "{\"schema\": \"orthosim.rom/1\", \"motions\": [{\"rom_deg\": 1e400}]}";
+  auto r = run_cli("rom " + hip_args(d) + " --motions abduction --compare " + (d / "previous.json").string() +
+                   " --out " + (d / "out").string());
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_EQ(r.err.rfind("orthosim: error: " + (d / "previous.json").string() + ": not valid JSON", 0), 0u) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(d / "out"));
+  std::ofstream(d / "twice.json") << "{\"schema\": \"orthosim.rom/1\", \"schema\": \"orthosim.rom/1\"}";
+  r = run_cli("rom " + hip_args(d) + " --motions abduction --compare " + (d / "twice.json").string() + " --out " +
+              (d / "out").string());
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("duplicate key \"schema\""), std::string::npos) << r.err;
 }
 
 TEST(RomCli, MapAndCompare) {

@@ -7,6 +7,7 @@
 
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 
 namespace orthosim::anatomy {
 
@@ -97,13 +98,8 @@ Landmarks parse_landmarks_csv(const std::string& text, const std::string& source
 
 Landmarks parse_markups_json(const std::string& text, const std::string& source,
                              LandmarkReadNotes* notes) {
-  nlohmann::json doc;
-  try {
-    doc = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {
-    // parse_error, and out_of_range for numbers beyond double (found by fuzzing).
-    throw InputError(source, std::string("not valid JSON: ") + e.what());
-  }
+  // Strict reader: syntax errors, numbers beyond double (found by fuzzing) and duplicate keys.
+  const nlohmann::json doc = parse_json_input(text, source);
   if (!doc.is_object() || !doc.contains("markups") || !doc["markups"].is_array()) {
     throw InputError(source, "not a Slicer markups file: no 'markups' array");
   }

@@ -13,6 +13,7 @@
 
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 
 namespace orthosim {
 
@@ -200,13 +201,7 @@ Eigen::Isometry3d read_transform_file(const std::string& path) {
   const std::string text = read_file(path);
   const std::string ext = std::filesystem::path(path).extension().string();
   if (ext == ".json") {
-    nlohmann::json j;
-    try {
-      j = nlohmann::json::parse(text);
-    } catch (const nlohmann::json::exception& e) {
-      throw InputError(path, std::string("invalid JSON: ") + e.what());
-    }
-    return parse_matrix4_json(j, path);
+    return parse_matrix4_json(parse_json_input(text, path), path);
   }
   std::istringstream in(text);
   std::string line;
