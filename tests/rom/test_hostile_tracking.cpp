@@ -40,6 +40,7 @@ TEST(HostileTracking, EachDefectNamed) {
   expect_error(tracking_error(""), "track.csv", "empty tracking file (no header)");
   expect_error(tracking_error(kHeader), "track.csv", "no tracked frames");
   expect_error(tracking_error("frame,pelvis_qw\n1,1\n"), "track.csv", "missing column 'pelvis_qx'");
+  expect_error(tracking_error("frame,pelvis_qw,pelvis_qw\n1,1,1\n"), "track.csv", "line 1: column 'pelvis_qw' appears twice");
   expect_error(tracking_error(kHeader + "0,1,0\n"), "track.csv", "line 2: too few columns");
   expect_error(tracking_error(kHeader + "0,nan,0,0,0,0,0,0,1,0,0,0,0,0,0\n"), "track.csv",
                "line 2: pelvis_qw 'nan' is not a finite number");

@@ -43,7 +43,11 @@ std::vector<TrackedFrame> parse_tracking_csv(const std::string& text, const std:
     if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
     const auto fields = split_csv(line);
     if (column.empty()) {
-      for (std::size_t i = 0; i < fields.size(); ++i) column[fields[i]] = i;
+      for (std::size_t i = 0; i < fields.size(); ++i) {
+        // Two columns of one name: which one holds the pose is anybody's guess.
+        if (!column.emplace(fields[i], i).second)
+          throw InputError(source, "line " + std::to_string(number) + ": column '" + fields[i] + "' appears twice");
+      }
       for (const char* bone : kBones) {
         for (const char* part : kParts) {
           const std::string name = fmt::format("{}_{}", bone, part);
