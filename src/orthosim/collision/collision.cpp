@@ -214,17 +214,20 @@ struct PairTest {
     return std::max(d, radial);
   }
 
-  /// May nodes a (pelvis) and b (femur, centre `cf` already in pelvis coordinates) come
-  /// within `margin`? `radial_limit` is margin + slack (+inf without radial pruning). Both tests
-  /// are evaluated and combined without branches (see the descent's stack); a radial rejection
-  /// is added to `radial_prunes`.
-  static bool may_touch(const SphereNode& a, const SphereNode& b, const Eigen::Vector3d& cf, double margin,
-                        double radial_limit, std::uint64_t& radial_prunes) {
-    const bool radial_apart = (double(a.r_min) - double(b.r_max) > radial_limit) |
-                              (double(b.r_min) - double(a.r_max) > radial_limit);
-    radial_prunes += radial_apart;
+  bool may_touch(std::uint32_t p, std::uint32_t f, double margin) const {
+    ++stats.node_pairs_tested;
+    const SphereNode& a = pn[p];
+    const SphereNode& b = fn[f];
+    if (slack >= 0) {
+      const double limit = margin + slack;
+      if (double(a.r_min) - double(b.r_max) > limit || double(b.r_min) - double(a.r_max) > limit) {
+        ++stats.radial_prunes;
+        return false;
+      }
+    }
+    const Eigen::Vector3d cf = pose.apply(b.centre_d());
     const double rs = double(a.radius) + double(b.radius) + margin;
-    return !radial_apart & ((a.centre_d() - cf).squaredNorm() <= rs * rs);
+    return (a.centre_d() - cf).squaredNorm() <= rs * rs;
   }
 };
 
@@ -309,6 +312,7 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
   const auto& pn = pelvis.tree().nodes();
   const auto& fn = femur.tree().nodes();
   const double slack = radial_slack(pelvis, femur, pelvis_from_femur, request.use_radial_pruning);
+  PairTest test{pn, fn, pose, slack, result.stats};
   const bool exact = request.mode == NarrowPhase::exact;
   const bool need_crossings = exact && (request.want_penetration_depth || request.want_distance);
   std::vector<CrossingPair> crossings;
@@ -373,53 +377,28 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
     return hit && request.stop_at_first;
   };
 
-  // A pair to visit, with the femur node's centre in pelvis coordinates (only the femur
-  // sphere centres are transformed, §5.2).
-  struct PendingPair {
-    std::uint32_t p, f;
-    Eigen::Vector3d femur_centre;
-  };
-  // A manual stack: the children of a node are tested in one loop and each passing pair is
-  // written unconditionally and kept by advancing `top` — no branch on the (unpredictable)
-  // outcome of each sphere test.
-  std::vector<PendingPair> stack(64);
-  std::size_t top = 0;
-  // Counted in locals (kept in registers) and added to the result once.
-  std::uint64_t tested = 1, radial_prunes = 0;
-  const double radial_limit = slack >= 0 ? thr + slack : kInf;
-  {
-    const Eigen::Vector3d c0 = pose.apply(fn[0].centre_d());
-    if (PairTest::may_touch(pn[0], fn[0], c0, thr, radial_limit, radial_prunes)) stack[top++] = {0u, 0u, c0};
-  }
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> stack;
+  stack.reserve(256);
+  if (test.may_touch(0, 0, thr)) stack.emplace_back(0u, 0u);
   bool stopped = false;
-  while (top > 0 && !stopped) {
-    const PendingPair it = stack[--top];
-    const SphereNode& a = pn[it.p];
-    const SphereNode& b = fn[it.f];
+  while (!stack.empty() && !stopped) {
+    const auto [p, f] = stack.back();
+    stack.pop_back();
+    const SphereNode& a = pn[p];
+    const SphereNode& b = fn[f];
     if (a.is_leaf() && b.is_leaf()) {
       stopped = narrow(a.first, b.first);
       continue;
     }
-    const bool split_pelvis = descend_pelvis(a, b, request.descent);
-    const std::uint32_t count = split_pelvis ? a.count : b.count;
-    tested += count;
-    if (stack.size() < top + count) stack.resize(2 * (top + count));
     // Children pushed in reverse so that they are visited in order (depth first, Fig. 5-6).
-    if (split_pelvis) {
-      for (std::uint32_t c = a.first + a.count; c-- > a.first;) {
-        stack[top] = {c, it.f, it.femur_centre};
-        top += PairTest::may_touch(pn[c], b, it.femur_centre, thr, radial_limit, radial_prunes);
-      }
+    if (descend_pelvis(a, b, request.descent)) {
+      for (std::uint32_t c = a.first + a.count; c-- > a.first;)
+        if (test.may_touch(c, f, thr)) stack.emplace_back(c, f);
     } else {
-      for (std::uint32_t c = b.first + b.count; c-- > b.first;) {
-        const SphereNode& child = fn[c];
-        stack[top] = {it.p, c, pose.apply(child.centre_d())};
-        top += PairTest::may_touch(a, child, stack[top].femur_centre, thr, radial_limit, radial_prunes);
-      }
+      for (std::uint32_t c = b.first + b.count; c-- > b.first;)
+        if (test.may_touch(p, c, thr)) stack.emplace_back(p, c);
     }
   }
-  result.stats.node_pairs_tested += tested;
-  result.stats.radial_prunes += radial_prunes;
   if (!exact) {
     // Per pelvis vertex: its closest tested femur triangle decides (ties: lower triangle id).
     std::sort(seed_records.begin(), seed_records.end(), [](const SeedRecord& x, const SeedRecord& y) {
