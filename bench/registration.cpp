@@ -218,6 +218,39 @@ void BM_ClosestPointNearSurface(benchmark::State& state) {
 }
 BENCHMARK(BM_ClosestPointNearSurface)->Arg(0)->Arg(1)->ArgNames({"hint"});
 
+/// The far queries of ICP: the near-surface points above moved by a perturbation start
+/// (δ = 5 mm along ±x or ±y, Table 4-1), keeping those more than 2.5 mm off the surface — the
+/// first iterations of the perturbed starts, which lie beyond the candidate grid's band. The
+/// hint is the unmoved point's closest triangle (what ICP carries from the previous start).
+void BM_ClosestPointFar(benchmark::State& state) {
+  Setup& s = setup();
+  const std::vector<Vector3d> near = near_surface_points(s);
+  std::vector<Vector3d> pts;
+  std::vector<std::int32_t> hints;
+  const Vector3d shifts[4] = {{5, 0, 0}, {-5, 0, 0}, {0, 5, 0}, {0, -5, 0}};
+  double distance_sum = 0;
+  for (std::size_t i = 0; i < near.size(); ++i) {
+    const Vector3d q = near[i] + shifts[i % 4];
+    const double d = std::sqrt(s.surface->closest_point(q).squared_distance);
+    if (d <= 2.5) continue;
+    pts.push_back(q);
+    hints.push_back(s.surface->closest_point(near[i]).triangle);
+    distance_sum += d;
+  }
+  const bool warm = state.range(0) != 0;
+  for (auto _ : state) {
+    double sum = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      sum += (warm ? s.surface->closest_point_near(pts[i], hints[i]) : s.surface->closest_point_near(pts[i])).squared_distance;
+    }
+    benchmark::DoNotOptimize(sum);
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * pts.size()));
+  state.counters["points"] = static_cast<double>(pts.size());
+  state.counters["mean_distance_mm"] = distance_sum / static_cast<double>(std::max<std::size_t>(1, pts.size()));
+}
+BENCHMARK(BM_ClosestPointFar)->Arg(0)->Arg(1)->ArgNames({"hint"});
+
 // The same points through the candidate grid (PointMeshQuery::closest_point_near), as ICP asks.
 void BM_ClosestPointNearSurfaceGrid(benchmark::State& state) {
   Setup& s = setup();

@@ -61,6 +61,36 @@ TEST(PointMeshQuery, EqualsLinearScan) {
   }
 }
 
+// Every node carries a coin (centroid, mean normal, radius, thickness) around its patch; a node
+// whose coin is farther than the best so far is not opened. Points 1–8 mm off a bumpy sphere
+// (the perturbed starts of ICP: the coins decide which nodes open) and around a closed box
+// (nodes whose mean normal vanishes: the coin becomes a ball) must still get the linear scan's
+// answer, for small and big leaves.
+TEST(PointMeshQuery, NodeCoinsKeepTheSearchExactOffTheSurface) {
+  const auto sphere = orthosim::test::make_bumpy_sphere(25.0, 48, 30);
+  orthosim::mesh::TriangleMesh box;
+  box.vertices = {{0, 0, 0}, {4, 0, 0}, {4, 3, 0}, {0, 3, 0}, {0, 0, 2}, {4, 0, 2}, {4, 3, 2}, {0, 3, 2}};
+  box.triangles = {{0, 2, 1}, {0, 3, 2}, {4, 5, 6}, {4, 6, 7}, {0, 1, 5}, {0, 5, 4},
+                   {1, 2, 6}, {1, 6, 5}, {2, 3, 7}, {2, 7, 6}, {3, 0, 4}, {3, 4, 7}};
+  for (int leaf : {2, 8, 32, 128}) {
+    const PointMeshQuery qs(sphere, {}, {leaf});
+    const PointMeshQuery qb(box, {}, {leaf});
+    auto rng = orthosim::make_stream_rng(11, static_cast<std::uint64_t>(leaf));
+    for (int i = 0; i < 300; ++i) {
+      const Vector3d dir = random_point(rng, 1.0).normalized();
+      const double off = 1.0 + 7.0 * std::abs(orthosim::standard_normal(rng)) / 2.0;
+      const Vector3d p = dir * (25.0 + (i % 2 == 0 ? off : -off));
+      const MeshPointResult a = qs.closest_point(p);
+      const MeshPointResult b = linear_scan(sphere, p);
+      EXPECT_DOUBLE_EQ(a.squared_distance, b.squared_distance) << "leaf " << leaf << " point " << i;
+      const Vector3d pb = Vector3d(2, 1.5, 1) + random_point(rng, 2.0);
+      const MeshPointResult c = qb.closest_point(pb);
+      const MeshPointResult d = linear_scan(box, pb);
+      EXPECT_DOUBLE_EQ(c.squared_distance, d.squared_distance) << "leaf " << leaf << " box point " << i;
+    }
+  }
+}
+
 TEST(PointMeshQuery, HintsDoNotChangeTheAnswer) {
   const auto m = orthosim::test::make_bumpy_sphere(25.0, 40, 24);
   const PointMeshQuery q(m);

@@ -175,6 +175,61 @@ PointMeshQuery::PointMeshQuery(const mesh::TriangleMesh& mesh, std::span<const s
     b.r = r + slack;
     b.t = t + slack;
   }
+  // The same coin around every node's triangles (their corners lie in it, and the coin is
+  // convex, so the whole patch does): on a smooth bone a leaf is a nearly flat patch whose box
+  // is far fatter than the patch when it lies oblique to the axes, so the coin prunes far
+  // more of the nodes that a query off the surface would otherwise open.
+  std::vector<std::int32_t> range_begin(nodes_.size()), range_end(nodes_.size());
+  for (std::size_t i = nodes_.size(); i-- > 0;) {
+    const Node& node = nodes_[i];
+    if (node.count > 0) {
+      range_begin[i] = node.first;
+      range_end[i] = node.first + node.count;
+    } else {
+      range_begin[i] = range_begin[static_cast<std::size_t>(node.first)];
+      range_end[i] = range_end[static_cast<std::size_t>(node.first) + 1];
+    }
+  }
+  node_bounds_.resize(nodes_.size());
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    Eigen::Vector3d weighted = Eigen::Vector3d::Zero(), centre = Eigen::Vector3d::Zero();
+    double area_sum = 0;
+    for (std::int32_t k = range_begin[i]; k < range_end[i]; ++k) {
+      const Corners& c = corners_[static_cast<std::size_t>(k)];
+      const Eigen::Vector3d cross = (c.b - c.a).cross(c.c - c.a);
+      weighted += cross;
+      const double a = cross.norm();
+      centre += a * (c.a + c.b + c.c) / 3.0;
+      area_sum += a;
+    }
+    if (area_sum > 0 && std::isfinite(area_sum)) {
+      centre /= area_sum;
+    } else {
+      centre = Eigen::Vector3d::Zero();
+      for (std::int32_t k = range_begin[i]; k < range_end[i]; ++k) {
+        const Corners& c = corners_[static_cast<std::size_t>(k)];
+        centre += (c.a + c.b + c.c) / 3.0;
+      }
+      centre /= static_cast<double>(range_end[i] - range_begin[i]);
+    }
+    const double wn = weighted.norm();
+    const Eigen::Vector3d n = wn > 0 && std::isfinite(wn) ? Eigen::Vector3d(weighted / wn) : Eigen::Vector3d::Zero();
+    double r = 0, t = 0;
+    for (std::int32_t k = range_begin[i]; k < range_end[i]; ++k) {
+      const Corners& c = corners_[static_cast<std::size_t>(k)];
+      for (const Eigen::Vector3d* x : {&c.a, &c.b, &c.c}) {
+        r = std::max(r, (*x - centre).norm());
+        t = std::max(t, std::abs(n.dot(*x - centre)));
+      }
+    }
+    SlotBound& b = node_bounds_[i];
+    for (int k = 0; k < 3; ++k) {
+      b.s[k] = centre[k];
+      b.n[k] = n[k];
+    }
+    b.r = r + slack;
+    b.t = t + slack;
+  }
 }
 
 inline bool PointMeshQuery::farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2) {
@@ -503,9 +558,15 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
   const Eigen::Vector3d q = p - centre;
   const double delta = q.norm();
   double bound2 = std::numeric_limits<double>::infinity();
+  // The hint's exact answer, reused when its entry comes up in the list (the same call on the
+  // same corners: the same bits), so that it costs one triangle test, not two.
+  std::int32_t hint_slot = -1;
+  geometry::ClosestPointResult hint_result;
   if (contains_triangle(hint)) {
-    const Corners& t = corners_[static_cast<std::size_t>(slot_of_triangle_[static_cast<std::size_t>(hint)])];
-    bound2 = geometry::closest_point_on_triangle(p, t.a, t.b, t.c).squared_distance;
+    hint_slot = slot_of_triangle_[static_cast<std::size_t>(hint)];
+    const Corners& t = corners_[static_cast<std::size_t>(hint_slot)];
+    hint_result = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
+    bound2 = hint_result.squared_distance;
   }
   double bound = std::sqrt(bound2);
   MeshPointResult best;
@@ -514,13 +575,18 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
     const GridEntry entry = list[e];
     // |p − T| ≥ |c − T| − |p − c|: this triangle and every later one (sorted) are farther.
     if (static_cast<double>(entry.lower) - delta > bound + slack) break;
-    // The entry's ball, then the triangle's coin: |p − T| ≥ |p − ball| − radius.
-    const double bx = q.x() - entry.ball[0], by = q.y() - entry.ball[1], bz = q.z() - entry.ball[2];
-    const double reach = bound + static_cast<double>(entry.radius);
-    if (bx * bx + by * by + bz * bz > reach * reach) continue;
-    if (farther_than(bounds_[static_cast<std::size_t>(entry.slot)], p, bound, bound2)) continue;
-    const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
-    const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
+    geometry::ClosestPointResult r;
+    if (entry.slot == hint_slot) {
+      r = hint_result;
+    } else {
+      // The entry's ball, then the triangle's coin: |p − T| ≥ |p − ball| − radius.
+      const double bx = q.x() - entry.ball[0], by = q.y() - entry.ball[1], bz = q.z() - entry.ball[2];
+      const double reach = bound + static_cast<double>(entry.radius);
+      if (bx * bx + by * by + bz * bz > reach * reach) continue;
+      if (farther_than(bounds_[static_cast<std::size_t>(entry.slot)], p, bound, bound2)) continue;
+      const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
+      r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
+    }
     if (r.squared_distance < best.squared_distance) {
       best.point = r.point;
       best.squared_distance = r.squared_distance;
@@ -570,6 +636,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
   while (top > 0) {
     const Entry e = stack[--top];
     if (e.d2 >= best.squared_distance) continue;
+    if (farther_than(node_bounds_[static_cast<std::size_t>(e.node)], p, best_d, best.squared_distance)) continue;
     const Node& node = nodes_[static_cast<std::size_t>(e.node)];
     if (node.count > 0) {
       for (std::int32_t s = node.first; s < node.first + node.count; ++s) {

@@ -162,6 +162,7 @@ class PointMeshQuery {
   std::vector<Node> nodes_;
   std::vector<Corners> corners_;            ///< in leaf (slot) order
   std::vector<SlotBound> bounds_;           ///< in slot order
+  std::vector<SlotBound> node_bounds_;      ///< the coin of each node's triangles
   std::vector<std::int32_t> triangle_of_slot_;
   std::vector<std::int32_t> slot_of_triangle_;  ///< −1 when the triangle is not in the query
 };
