@@ -156,25 +156,7 @@ PointMeshQuery::PointMeshQuery(const mesh::TriangleMesh& mesh, std::span<const s
   }
   const double slack = 1e-9 * (1.0 + std::max(lo.cwiseAbs().maxCoeff(), hi.cwiseAbs().maxCoeff()));
   bounds_.resize(corners_.size());
-  for (std::size_t s = 0; s < corners_.size(); ++s) {
-    const Corners& c = corners_[s];
-    const Eigen::Vector3d centre = (c.a + c.b + c.c) / 3.0;
-    const Eigen::Vector3d cross = (c.b - c.a).cross(c.c - c.a);
-    const double area2 = cross.norm();
-    const Eigen::Vector3d n = area2 > 0.0 && std::isfinite(area2) ? Eigen::Vector3d(cross / area2) : Eigen::Vector3d::Zero();
-    double r = 0, t = 0;
-    for (const Eigen::Vector3d* x : {&c.a, &c.b, &c.c}) {
-      r = std::max(r, (*x - centre).norm());
-      t = std::max(t, std::abs(n.dot(*x - centre)));
-    }
-    SlotBound& b = bounds_[s];
-    for (int k = 0; k < 3; ++k) {
-      b.s[k] = centre[k];
-      b.n[k] = n[k];
-    }
-    b.r = r + slack;
-    b.t = t + slack;
-  }
+  for (std::size_t s = 0; s < corners_.size(); ++s) bounds_[s] = coin_of(&corners_[s], 1, slack);
   // The same coin around every node's triangles (their corners lie in it, and the coin is
   // convex, so the whole patch does): on a smooth bone a leaf is a nearly flat patch whose box
   // is far fatter than the patch when it lies oblique to the axes, so the coin prunes far
@@ -192,44 +174,50 @@ PointMeshQuery::PointMeshQuery(const mesh::TriangleMesh& mesh, std::span<const s
   }
   node_bounds_.resize(nodes_.size());
   for (std::size_t i = 0; i < nodes_.size(); ++i) {
-    Eigen::Vector3d weighted = Eigen::Vector3d::Zero(), centre = Eigen::Vector3d::Zero();
-    double area_sum = 0;
-    for (std::int32_t k = range_begin[i]; k < range_end[i]; ++k) {
-      const Corners& c = corners_[static_cast<std::size_t>(k)];
-      const Eigen::Vector3d cross = (c.b - c.a).cross(c.c - c.a);
-      weighted += cross;
-      const double a = cross.norm();
-      centre += a * (c.a + c.b + c.c) / 3.0;
-      area_sum += a;
-    }
-    if (area_sum > 0 && std::isfinite(area_sum)) {
-      centre /= area_sum;
-    } else {
-      centre = Eigen::Vector3d::Zero();
-      for (std::int32_t k = range_begin[i]; k < range_end[i]; ++k) {
-        const Corners& c = corners_[static_cast<std::size_t>(k)];
-        centre += (c.a + c.b + c.c) / 3.0;
-      }
-      centre /= static_cast<double>(range_end[i] - range_begin[i]);
-    }
-    const double wn = weighted.norm();
-    const Eigen::Vector3d n = wn > 0 && std::isfinite(wn) ? Eigen::Vector3d(weighted / wn) : Eigen::Vector3d::Zero();
-    double r = 0, t = 0;
-    for (std::int32_t k = range_begin[i]; k < range_end[i]; ++k) {
-      const Corners& c = corners_[static_cast<std::size_t>(k)];
-      for (const Eigen::Vector3d* x : {&c.a, &c.b, &c.c}) {
-        r = std::max(r, (*x - centre).norm());
-        t = std::max(t, std::abs(n.dot(*x - centre)));
-      }
-    }
-    SlotBound& b = node_bounds_[i];
-    for (int k = 0; k < 3; ++k) {
-      b.s[k] = centre[k];
-      b.n[k] = n[k];
-    }
-    b.r = r + slack;
-    b.t = t + slack;
+    node_bounds_[i] = coin_of(&corners_[static_cast<std::size_t>(range_begin[i])],
+                              static_cast<std::size_t>(range_end[i] - range_begin[i]), slack);
   }
+}
+
+// The coin around a run of triangles: centre = their area-weighted centroid (the plain mean
+// of the centroids when the area vanishes), normal = their summed area normals (zero, hence
+// a ball, when that vanishes: a degenerate triangle or a closed patch), r = the farthest
+// corner from the centre, t = the farthest corner off the plane; both grown by `slack`.
+PointMeshQuery::SlotBound PointMeshQuery::coin_of(const Corners* run, std::size_t count, double slack) {
+  Eigen::Vector3d weighted = Eigen::Vector3d::Zero(), centre = Eigen::Vector3d::Zero(), mean = Eigen::Vector3d::Zero();
+  double area_sum = 0;
+  for (std::size_t k = 0; k < count; ++k) {
+    const Corners& c = run[k];
+    const Eigen::Vector3d cross = (c.b - c.a).cross(c.c - c.a);
+    const Eigen::Vector3d centroid = (c.a + c.b + c.c) / 3.0;
+    const double area = cross.norm();
+    weighted += cross;
+    centre += area * centroid;
+    mean += centroid;
+    area_sum += area;
+  }
+  if (count == 1 || !(area_sum > 0 && std::isfinite(area_sum))) {
+    centre = mean / static_cast<double>(count);
+  } else {
+    centre /= area_sum;
+  }
+  const double wn = weighted.norm();
+  const Eigen::Vector3d n = wn > 0 && std::isfinite(wn) ? Eigen::Vector3d(weighted / wn) : Eigen::Vector3d::Zero();
+  double r = 0, t = 0;
+  for (std::size_t k = 0; k < count; ++k) {
+    for (const Eigen::Vector3d* x : {&run[k].a, &run[k].b, &run[k].c}) {
+      r = std::max(r, (*x - centre).norm());
+      t = std::max(t, std::abs(n.dot(*x - centre)));
+    }
+  }
+  SlotBound b;
+  for (int k = 0; k < 3; ++k) {
+    b.s[k] = centre[k];
+    b.n[k] = n[k];
+  }
+  b.r = r + slack;
+  b.t = t + slack;
+  return b;
 }
 
 inline bool PointMeshQuery::farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2) {

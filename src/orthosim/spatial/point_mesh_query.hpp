@@ -141,6 +141,7 @@ class PointMeshQuery {
     double n[3];  ///< zero for a degenerate triangle: the coin is then the ball of radius r
     double r, t;
   };
+  static SlotBound coin_of(const Corners* run, std::size_t count, double slack);
   static bool farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2);
 
   void build(std::vector<std::int32_t>& order, const std::vector<Eigen::Vector3d>& centroids,
