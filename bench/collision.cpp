@@ -285,20 +285,23 @@ void BM_Collide_Ours(benchmark::State& state) {
   const Iso& pose = pose_of(fx, static_cast<int>(state.range(0)));
   oc::CollisionRequest rq;  // exact, 0.1 mm
   rq.stop_at_first = state.range(1) != 0;  // 1: the ROM step search's question ("any contact?")
+  rq.use_slab_pruning = state.range(3) != 0;  // 0: spheres and radial intervals only (before 2026-12-18)
   oc::CollisionResult r;
   const auto t0 = cpu_now();
   for (auto _ : state) {
     r = oc::collide(*fx.p, *fx.f, pose, rq);
     benchmark::DoNotOptimize(&r);
   }
-  if (!rq.stop_at_first)
+  if (!rq.stop_at_first && rq.use_slab_pruning)
     ours()[fx.name + "collide_" + pose_name(static_cast<int>(state.range(0)))] =
         seconds_per_iteration(cpu_now() - t0, state.iterations());
   state.counters["impinging"] = r.impinging;
   state.counters["contacts"] = static_cast<double>(r.contact_count);
   state.counters["node_pairs"] = static_cast<double>(r.stats.node_pairs_tested);
   state.counters["leaf_pairs"] = static_cast<double>(r.stats.leaf_pairs);
-  state.SetLabel(fx.name + " " + pose_name(static_cast<int>(state.range(0))) + (rq.stop_at_first ? " stop_at_first" : " all contacts"));
+  state.counters["slab_prunes"] = static_cast<double>(r.stats.slab_prunes);
+  state.SetLabel(fx.name + " " + pose_name(static_cast<int>(state.range(0))) + (rq.stop_at_first ? " stop_at_first" : " all contacts") +
+                 (rq.use_slab_pruning ? "" : " no slabs"));
 }
 
 void BM_Collide_FCL(benchmark::State& state) {
@@ -444,7 +447,7 @@ void BM_Sweep_FCL(benchmark::State& state) {
 
 BENCHMARK(BM_Build_Ours)->DenseRange(0, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Build_FCL)->DenseRange(0, 1)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
-BENCHMARK(BM_Collide_Ours)->ArgsProduct({{0, 1, 2}, {0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Collide_Ours)->ArgsProduct({{0, 1, 2}, {0, 1}, {0, 1}, {1, 0}})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Collide_FCL)->ArgsProduct({{0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Distance_Ours)->ArgsProduct({{0, 1, 2}, {0, 1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Distance_FCL)->ArgsProduct({{0, 1, 2}, {0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond)->Iterations(3);

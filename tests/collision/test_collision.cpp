@@ -354,6 +354,72 @@ TEST(Collision, RadialPruningGivesTheSameAnswerWithFewerPairs) {
   EXPECT_TRUE(any_contact);  // the neck reaches the rim within the sweep
 }
 
+// ---------- slab pruning on concentric surfaces ----------
+
+// A head inside a cup 0.3 mm wider, tilted so that its rim region comes within the threshold
+// somewhere: the spheres of facing patches overlap everywhere along the joint space, their
+// slabs (NodeCoin) do not. The slabs must cost nothing in answers — the same contacts (pairs
+// of triangles, distances, points), the same verdicts, the same stop-at-first answer — and
+// save node pairs. Seed mode keeps the sphere-only broad phase: its answers come from the
+// leaf pairs the spheres let through, so it must not change with the switch either.
+TEST(Collision, SlabPruningGivesTheSameContactsWithFewerPairs) {
+  auto cup = test::icosphere(V::Zero(), 10.3, 4);
+  mesh::TriangleMesh socket;
+  socket.vertices = cup.vertices;
+  for (const auto& t : cup.triangles) {
+    const V c = (cup.vertices[t[0]] + cup.vertices[t[1]] + cup.vertices[t[2]]) / 3;
+    if (c.z() > -1) socket.triangles.push_back({t[0], t[2], t[1]});
+  }
+  const auto head = test::icosphere(V::Zero(), 10, 4);
+  const auto ps = make_body(socket), fh = make_body(head);
+  std::mt19937_64 rng(5);
+  int touching = 0, fewer = 0;
+  for (int trial = 0; trial < 12; ++trial) {
+    Iso pose = test::random_pose(rng, 3.0, 0.0);
+    pose.translation() = V(0.05 * trial - 0.1, 0.03 * trial, 0.02 * (trial % 5));
+    for (double thr : {0.1, 0.35}) {
+      for (auto mode : {NarrowPhase::exact, NarrowPhase::seed}) {
+        for (bool first : {false, true}) {
+          CollisionRequest rq;
+          rq.touching_threshold_mm = thr;
+          rq.want_contacts = true;
+          rq.max_contacts = 1u << 20;
+          rq.mode = mode;
+          rq.stop_at_first = first;
+          rq.use_slab_pruning = true;
+          const auto with = collide(*ps, *fh, pose, rq);
+          rq.use_slab_pruning = false;
+          const auto without = collide(*ps, *fh, pose, rq);
+          EXPECT_EQ(with.impinging, without.impinging) << trial;
+          EXPECT_EQ(with.touching, without.touching) << trial;
+          EXPECT_EQ(with.penetrating, without.penetrating) << trial;
+          EXPECT_EQ(with.contact_count, without.contact_count) << trial;
+          ASSERT_EQ(with.contacts.size(), without.contacts.size()) << trial;
+          if (!first) {
+            for (std::size_t c = 0; c < with.contacts.size(); ++c) {
+              EXPECT_EQ(with.contacts[c].pelvis_triangle, without.contacts[c].pelvis_triangle);
+              EXPECT_EQ(with.contacts[c].femur_triangle, without.contacts[c].femur_triangle);
+              EXPECT_EQ(with.contacts[c].signed_distance_mm, without.contacts[c].signed_distance_mm);
+              EXPECT_EQ(with.contacts[c].point_on_pelvis, without.contacts[c].point_on_pelvis);
+            }
+            EXPECT_EQ(with.min_signed_distance_mm, without.min_signed_distance_mm);
+          }
+          if (mode == NarrowPhase::seed) {
+            EXPECT_EQ(with.stats.node_pairs_tested, without.stats.node_pairs_tested);
+            EXPECT_EQ(with.stats.slab_prunes, 0u);
+          } else if (!first) {
+            EXPECT_LE(with.stats.node_pairs_tested, without.stats.node_pairs_tested);
+            fewer += with.stats.node_pairs_tested * 2 < without.stats.node_pairs_tested;
+            touching += with.touching;
+          }
+        }
+      }
+    }
+  }
+  EXPECT_GT(touching, 4);
+  EXPECT_GE(fewer, 8);  // many exact queries test under half the pairs (12 of 24 when written)
+}
+
 TEST(Collision, StopAtFirstReportsImpingementOnly) {
   const auto m1 = test::icosphere(V::Zero(), 10, 3);
   const auto p = make_body(m1), f = make_body(m1);

@@ -67,8 +67,9 @@ TEST(SphereTree, StructureAndEnclosureOnASphere) {
     EXPECT_EQ(levels.back(), 1u);
     for (std::size_t i = 1; i < levels.size(); ++i) EXPECT_LT(levels[i], levels[i - 1]);
     // Budget of the issue (≤ 48 bytes per facet) for the default fan-out and the flat groups;
-    // a binary split (k = 2) needs ~2 nodes per facet and exceeds it by design.
-    if (k == 0 || k >= 4) {
+    // narrower splits need more inner nodes per facet (k = 2: ~2 nodes per facet, k = 4: 1.37
+    // on this sphere, 56 bytes with the 8-byte slabs) and exceed it by design.
+    if (k == 0 || k >= 8) {
       EXPECT_LE(tree.memory_bytes(), 48 * m.triangle_count()) << "k = " << k;
     }
     if (k == 0) {
@@ -204,6 +205,66 @@ TEST(SphereTree, NearestTriangleEqualsBruteForce) {
       EXPECT_NEAR(r.distance, std::sqrt(brute), 1e-9);
       // A bound below the true distance finds nothing.
       EXPECT_LT(nearest_triangle(tree, m, p, std::sqrt(brute) * 0.99).triangle, 0);
+    }
+  }
+}
+
+// Every node's slab (NodeCoin) holds every corner of its subtree, exactly as decoded: the
+// collision broad phase prunes by it, so a corner outside would lose a contact. The stored
+// normal is just short of unit length (|n| ≤ 1 is what makes |n·(x − y)| a distance bound),
+// a leaf's slab is its triangle's plane (thin), and the caps of a sphere are far thinner than
+// their spheres (what the slabs are for). A degenerate triangle gets the ball.
+TEST(SphereTree, SlabsHoldEveryCornerOfTheirSubtree) {
+  std::mt19937_64 rng(31);
+  auto lumpy = test::lumpy_sphere(rng, V(3, -2, 1), 12, 3, 0.7);
+  lumpy.triangles.push_back({0, 0, 1});  // degenerate: zero area
+  for (const auto* m : {&lumpy}) {
+    for (std::size_t k : {std::size_t{0}, std::size_t{4}, std::size_t{8}}) {
+      SphereTreeOptions o;
+      o.max_children = k;
+      o.d0_mm = 2.0;
+      const auto tree = SphereTree::build(*m, o);
+      const auto& nodes = tree.nodes();
+      double inner_ratio_sum = 0;
+      int inner = 0;
+      for (std::size_t i = 0; i < nodes.size(); ++i) {
+        const SphereNode& nd = nodes[i];
+        const NodeCoin& coin = tree.coin(i);
+        const V n = SphereTree::coin_normal(coin);
+        const double t = SphereTree::coin_thickness(coin, nd);
+        const bool ball = n.isZero(0.0);
+        if (ball) {
+          EXPECT_GE(t, nd.radius) << i;
+        } else {
+          EXPECT_LE(n.norm(), 1.0) << i;
+          EXPECT_GE(n.norm(), 1.0 - 3e-4) << i;
+        }
+        std::vector<std::uint32_t> todo{static_cast<std::uint32_t>(i)};
+        while (!todo.empty()) {
+          const SphereNode& x = nodes[todo.back()];
+          todo.pop_back();
+          if (!x.is_leaf()) {
+            for (std::uint32_t c = x.first; c < x.first + x.count; ++c) todo.push_back(c);
+            continue;
+          }
+          for (int v = 0; v < 3; ++v) {
+            const V d = m->corner(x.first, v) - nd.centre_d();
+            EXPECT_LE(std::abs(n.dot(d)), t) << "node " << i;
+          }
+        }
+        if (nd.is_leaf()) {
+          if (nd.first + 1 == m->triangle_count()) {
+            EXPECT_TRUE(ball) << "the degenerate triangle";
+          } else {
+            EXPECT_LT(t, 1e-3 * nd.radius + 1e-6) << "leaf " << i;
+          }
+        } else if (!ball) {
+          inner_ratio_sum += t / nd.radius;
+          ++inner;
+        }
+      }
+      ASSERT_GT(inner, 0);
+      EXPECT_LT(inner_ratio_sum / inner, 0.5) << "k = " << k;
     }
   }
 }

@@ -3,6 +3,7 @@
 // intersection (exact); minimum distance by branch and bound; penetration depth by flood fill.
 #include "orthosim/collision/collision.hpp"
 
+#include <optional>
 #include <algorithm>
 #include <cmath>
 #include <exception>
@@ -231,6 +232,55 @@ struct PairTest {
   }
 };
 
+/// One side of a broad-phase pair in the pelvis frame: the node's centre, radius and slab
+/// (spatial::NodeCoin; a ball when its normal is 0).
+struct SlabSide {
+  Eigen::Vector3d centre;
+  Eigen::Vector3d normal = Eigen::Vector3d::Zero();  ///< |normal| < 1; 0 for a ball
+  double radius = 0;
+  double thickness = 0;
+  bool ball = true;
+};
+
+SlabSide slab_side(const spatial::SphereTree& tree, std::uint32_t i, const Eigen::Vector3d& centre,
+                   const Eigen::Matrix3d* rotation) {
+  const SphereNode& nd = tree.nodes()[i];
+  SlabSide s;
+  s.centre = centre;
+  s.radius = nd.radius;
+  s.thickness = nd.radius;
+  const spatial::NodeCoin& c = tree.coin(i);
+  if (c.normal[0] == 0 && c.normal[1] == 0 && c.normal[2] == 0) return s;
+  const Eigen::Vector3d n = spatial::SphereTree::coin_normal(c);
+  s.normal = rotation ? Eigen::Vector3d(*rotation * n) : n;
+  s.thickness = spatial::SphereTree::coin_thickness(c, nd);
+  s.ball = false;
+  return s;
+}
+
+/// True when the slabs of two nodes whose spheres overlap still keep their patches more than
+/// `margin` apart. Along A's normal n (|n| ≤ 1, so |n·(x − y)| ≤ |x − y|), patch A lies within
+/// t_a of its centre and patch B within t_b·|n·m| + r_b·|n × m| of its own (m = B's normal,
+/// |m| ≥ 1 − 3e-4: the factor 1.001 covers dividing by it); so the patches are farther apart
+/// than `margin` when the centres' separation along n exceeds t_a plus that. The same along
+/// m. A ball has n = 0: it spans its radius along the other's normal. cos and sin come from
+/// products, not from sqrt(1 − cos²), whose rounding would grow as a square root near cos = 1;
+/// the sine enters squared, so no square root is taken at all.
+bool slabs_apart(const SlabSide& a, const SlabSide& b, double margin) {
+  const Eigen::Vector3d gap = b.centre - a.centre;
+  const double cosine = std::abs(a.normal.dot(b.normal));
+  const double sine2 = a.ball || b.ball ? 1.0 : a.normal.cross(b.normal).squaredNorm();
+  const double limit = margin + 1e-9 * (a.radius + b.radius + margin);
+  // along n: |n·gap| − t_a − 1.001·t_b·cos − limit > 1.001·r_b·sin
+  auto beyond = [&](const SlabSide& own, const SlabSide& other) {
+    if (own.ball) return false;
+    const double room = std::abs(own.normal.dot(gap)) - own.thickness - 1.001 * other.thickness * cosine - limit;
+    const double reach = 1.001 * other.radius;
+    return room > 0 && room * room > reach * reach * sine2;
+  };
+  return beyond(a, b) || beyond(b, a);
+}
+
 /// True when the plane of one triangle separates it from the other by at least `margin`: then
 /// their distance is ≥ margin (the far triangle lies wholly beyond a parallel plane). Six dot
 /// products that spare most leaf pairs the full triangle–triangle distance.
@@ -314,6 +364,11 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
   const double slack = radial_slack(pelvis, femur, pelvis_from_femur, request.use_radial_pruning);
   PairTest test{pn, fn, pose, slack, result.stats};
   const bool exact = request.mode == NarrowPhase::exact;
+  // Seed mode keeps the dissertation's sphere-only broad phase: its per-vertex verdicts come
+  // from the leaf pairs the spheres let through, so pruning more would change its answers.
+  // Exact mode only loses pairs farther apart than the threshold, which its narrow phase
+  // rejects anyway (separated_by_a_plane): the same contacts, fewer pairs.
+  const bool slabs = exact && request.use_slab_pruning;
   const bool need_crossings = exact && (request.want_penetration_depth || request.want_distance);
   std::vector<CrossingPair> crossings;
   struct SeedRecord {
@@ -377,6 +432,16 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
     return hit && request.stop_at_first;
   };
 
+  // The radial-interval test of PairTest::may_touch (same counters).
+  auto radially_apart = [&](const SphereNode& x, const SphereNode& y) {
+    if (slack < 0) return false;
+    const double limit = thr + slack;
+    if (double(x.r_min) - double(y.r_max) > limit || double(y.r_min) - double(x.r_max) > limit) {
+      ++result.stats.radial_prunes;
+      return true;
+    }
+    return false;
+  };
   std::vector<std::pair<std::uint32_t, std::uint32_t>> stack;
   stack.reserve(256);
   if (test.may_touch(0, 0, thr)) stack.emplace_back(0u, 0u);
@@ -391,12 +456,45 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
       continue;
     }
     // Children pushed in reverse so that they are visited in order (depth first, Fig. 5-6).
+    // The node that stays is transformed once for all the other's children; the slabs are
+    // read only for children whose spheres already overlap it.
     if (descend_pelvis(a, b, request.descent)) {
-      for (std::uint32_t c = a.first + a.count; c-- > a.first;)
-        if (test.may_touch(c, f, thr)) stack.emplace_back(c, f);
+      const Eigen::Vector3d cf = pose.apply(b.centre_d());
+      std::optional<SlabSide> femur_side;
+      for (std::uint32_t c = a.first + a.count; c-- > a.first;) {
+        ++result.stats.node_pairs_tested;
+        const SphereNode& ac = pn[c];
+        if (radially_apart(ac, b)) continue;
+        const double rs = double(ac.radius) + double(b.radius) + thr;
+        if ((ac.centre_d() - cf).squaredNorm() > rs * rs) continue;
+        if (slabs && !(ac.is_leaf() && b.is_leaf())) {
+          if (!femur_side) femur_side = slab_side(femur.tree(), f, cf, &pose.R);
+          if (slabs_apart(slab_side(pelvis.tree(), c, ac.centre_d(), nullptr), *femur_side, thr)) {
+            ++result.stats.slab_prunes;
+            continue;
+          }
+        }
+        stack.emplace_back(c, f);
+      }
     } else {
-      for (std::uint32_t c = b.first + b.count; c-- > b.first;)
-        if (test.may_touch(p, c, thr)) stack.emplace_back(p, c);
+      const Eigen::Vector3d ca = a.centre_d();
+      std::optional<SlabSide> pelvis_side;
+      for (std::uint32_t c = b.first + b.count; c-- > b.first;) {
+        ++result.stats.node_pairs_tested;
+        const SphereNode& bc = fn[c];
+        if (radially_apart(a, bc)) continue;
+        const Eigen::Vector3d cf = pose.apply(bc.centre_d());
+        const double rs = double(a.radius) + double(bc.radius) + thr;
+        if ((ca - cf).squaredNorm() > rs * rs) continue;
+        if (slabs && !(a.is_leaf() && bc.is_leaf())) {
+          if (!pelvis_side) pelvis_side = slab_side(pelvis.tree(), p, ca, nullptr);
+          if (slabs_apart(*pelvis_side, slab_side(femur.tree(), c, cf, &pose.R), thr)) {
+            ++result.stats.slab_prunes;
+            continue;
+          }
+        }
+        stack.emplace_back(p, c);
+      }
     }
   }
   if (!exact) {
@@ -445,6 +543,7 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
     result.stats.node_pairs_tested += d.stats.node_pairs_tested;
     result.stats.leaf_pairs += d.stats.leaf_pairs;
     result.stats.radial_prunes += d.stats.radial_prunes;
+    result.stats.slab_prunes += d.stats.slab_prunes;
   }
   return result;
 }

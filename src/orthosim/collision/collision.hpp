@@ -60,6 +60,10 @@ struct CollisionRequest {
   bool want_penetration_depth = false;
   DescentOrder descent = DescentOrder::larger_first;
   bool use_radial_pruning = true;      ///< only effective when both bodies have a rotation_centre
+  /// Exact mode: also prune node pairs whose spheres overlap but whose slabs
+  /// (spatial::NodeCoin) keep the patches farther apart than the threshold. The answers are
+  /// the same either way (such pairs hold no contact); off only to measure what it saves.
+  bool use_slab_pruning = true;
 };
 
 struct Contact {
@@ -77,6 +81,7 @@ struct CollisionStats {
   std::uint64_t node_pairs_tested = 0;
   std::uint64_t leaf_pairs = 0;
   std::uint64_t radial_prunes = 0;   ///< pairs rejected by the radial intervals
+  std::uint64_t slab_prunes = 0;     ///< pairs whose spheres overlap but slabs do not (exact mode)
 };
 
 /// The deepest vertex of one bone inside the other (signed distance to the other surface,

@@ -329,7 +329,76 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
   }
   tree.nodes_.shrink_to_fit();
   tree.levels_.shrink_to_fit();
+  compute_coins(tree, mesh);
   return tree;
+}
+
+// Slabs of the nodes (NodeCoin). Normals: summed area normals, bottom-up (children come after
+// their parents, so a reverse pass sees children first; float sums: only the direction is
+// used, and the thickness is then exact for whatever direction is stored). Thickness: the
+// exact largest |n·(x − centre)| over the corners of the subtree's triangles, for the stored
+// (fixed-point) n and the stored (float) centre: each leaf's corners are loaded once and
+// offered to the leaf and every ancestor (depth ≈ 8).
+void SphereTree::compute_coins(SphereTree& tree, const mesh::TriangleMesh& mesh) {
+  const std::size_t total = tree.nodes_.size();
+  std::vector<Eigen::Vector3f> area_normal(total);
+  for (std::size_t i = total; i-- > 0;) {
+    const SphereNode& nd = tree.nodes_[i];
+    if (nd.is_leaf()) {
+      const Eigen::Vector3d& a = mesh.corner(nd.first, 0);
+      area_normal[i] = (mesh.corner(nd.first, 1) - a).cross(mesh.corner(nd.first, 2) - a).cast<float>();
+      continue;
+    }
+    Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+    for (std::uint32_t c = nd.first; c < nd.first + nd.count; ++c) sum += area_normal[c];
+    area_normal[i] = sum;
+  }
+  tree.coins_.resize(total);
+  for (std::size_t i = 0; i < total; ++i) {
+    NodeCoin& coin = tree.coins_[i];
+    coin = NodeCoin{{0, 0, 0}, 65535};  // the ball: n = 0, t ≥ radius
+    const double length = area_normal[i].cast<double>().norm();
+    if (!(length > 0) || !std::isfinite(length) || !(tree.nodes_[i].radius > 0)) continue;
+    const Eigen::Vector3d unit = area_normal[i].cast<double>() / length;
+    for (int a = 0; a < 3; ++a) coin.normal[a] = static_cast<std::int16_t>(std::lround(unit[a] * 32760.0));
+  }
+  // Depth-first over the tree with the path from the root held in a small array: a leaf's
+  // corners raise the running maximum of every node on the path, and a node's maximum is final
+  // when the walk leaves it. Every node is decoded once and the running maxima stay in cache.
+  struct Frame {
+    std::uint32_t node, next;
+    Eigen::Vector3d normal, centre;
+    double t;
+  };
+  std::vector<Frame> path;
+  auto enter = [&](std::uint32_t i) {
+    path.push_back({i, 0, coin_normal(tree.coins_[i]), tree.nodes_[i].centre_d(), 0.0});
+  };
+  auto leave = [&] {
+    const Frame& f = path.back();
+    NodeCoin& coin = tree.coins_[f.node];
+    if (coin.normal[0] != 0 || coin.normal[1] != 0 || coin.normal[2] != 0) {
+      // t ≤ |n|·radius < radius, so the 1.001 in the scale keeps the quotient below 65535.
+      const double step = (1.001 / 65535.0) * static_cast<double>(tree.nodes_[f.node].radius);
+      coin.thickness = static_cast<std::uint16_t>(std::min(65535.0, std::ceil(f.t * (1 + 1e-9) / step)));
+    }
+    path.pop_back();
+  };
+  enter(0);
+  while (!path.empty()) {
+    Frame& f = path.back();
+    const SphereNode& nd = tree.nodes_[f.node];
+    if (nd.is_leaf()) {
+      const Eigen::Vector3d x[3] = {mesh.corner(nd.first, 0), mesh.corner(nd.first, 1), mesh.corner(nd.first, 2)};
+      for (Frame& g : path)
+        for (const Eigen::Vector3d& p : x) g.t = std::max(g.t, std::abs(g.normal.dot(p - g.centre)));
+      leave();
+    } else if (f.next < nd.count) {
+      enter(nd.first + f.next++);
+    } else {
+      leave();
+    }
+  }
 }
 
 NearestTriangle nearest_triangle(const SphereTree& tree, const mesh::TriangleMesh& mesh,

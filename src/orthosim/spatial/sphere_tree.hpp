@@ -49,6 +49,20 @@ struct SphereNode {
   Eigen::Vector3d centre_d() const { return {centre[0], centre[1], centre[2]}; }
 };
 
+/// The slab ("coin") around a node's surface patch: every point x of the patch satisfies
+/// |n·(x − centre)| ≤ t, with n the patch's summed area normals (a leaf: its triangle's
+/// normal), normalised and stored in 16-bit fixed point so that |n| < 1 (n = normal/32767,
+/// encoded from the unit normal × 32760; |n| ≥ 1 − 3e-4), and t = thickness/65535 · 1.001 ·
+/// radius, computed for that stored n and the stored centre and rounded up. On a smooth bone a
+/// patch is a shallow cap whose slab is far thinner than its sphere (a triangle's is flat):
+/// this is what prunes concentric joint surfaces a fraction of a millimetre apart
+/// (collision::collide). A patch whose normals cancel (or a degenerate triangle) gets n = 0
+/// and t ≥ radius: its ball. 8 bytes per node, so that a tree stays within 48 bytes per facet.
+struct NodeCoin {
+  std::int16_t normal[3];
+  std::uint16_t thickness;
+};
+
 class SphereTree {
  public:
   /// Builds the hierarchy of `mesh` (at least one triangle; finite vertices). Throws
@@ -70,11 +84,24 @@ class SphereTree {
   bool is_intermediate(std::size_t i) const { return (levels_[i] & 0x80) != 0; }
   bool has_radial_intervals() const { return radial_centre_.has_value(); }
   const std::optional<Eigen::Vector3d>& radial_centre() const { return radial_centre_; }
-  /// Bytes held by the tree (node array and levels), for the ≤ 48 bytes/facet budget.
-  std::size_t memory_bytes() const { return nodes_.capacity() * sizeof(SphereNode) + levels_.capacity(); }
+  /// The slab of node i (NodeCoin) and its decoded normal and thickness.
+  const NodeCoin& coin(std::size_t i) const { return coins_[i]; }
+  static Eigen::Vector3d coin_normal(const NodeCoin& c) {
+    constexpr double scale = 1.0 / 32767.0;
+    return {c.normal[0] * scale, c.normal[1] * scale, c.normal[2] * scale};
+  }
+  static double coin_thickness(const NodeCoin& c, const SphereNode& node) {
+    return static_cast<double>(c.thickness) * (1.001 / 65535.0) * static_cast<double>(node.radius);
+  }
+  /// Bytes held by the tree (nodes, their slabs and levels), for the ≤ 48 bytes/facet budget.
+  std::size_t memory_bytes() const {
+    return nodes_.capacity() * sizeof(SphereNode) + coins_.capacity() * sizeof(NodeCoin) + levels_.capacity();
+  }
 
  private:
+  static void compute_coins(SphereTree& tree, const mesh::TriangleMesh& mesh);
   std::vector<SphereNode> nodes_;
+  std::vector<NodeCoin> coins_;  // one per node, same index
   std::vector<std::uint8_t> levels_;  // diagnostics: eq. 5-1 level per node, bit 7 intermediate
   std::vector<std::size_t> nodes_per_level_;
   std::size_t leaf_count_ = 0;
