@@ -129,6 +129,7 @@ void run(const ImpingeOptions& o) {
     doc["time_ms"] = query_ms;
     doc["build_ms"] = build_ms;
     doc["stats"] = {{"node_pairs_tested", r.stats.node_pairs_tested}, {"leaf_pairs", r.stats.leaf_pairs},
+                    {"radial_prunes", r.stats.radial_prunes}, {"slab_prunes", r.stats.slab_prunes},
                     {"pelvis_facets", pelvis_mesh.triangle_count()}, {"femur_facets", femur_mesh.triangle_count()},
                     {"pelvis_nodes_per_level", pelvis->tree().nodes_per_level()},
                     {"femur_nodes_per_level", femur->tree().nodes_per_level()}};
