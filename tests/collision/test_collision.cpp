@@ -321,13 +321,7 @@ TEST(Collision, InvariantUnderACommonRigidMotion) {
 TEST(Collision, RadialPruningGivesTheSameAnswerWithFewerPairs) {
   // Socket: the lower hemisphere of a sphere of radius 11.5 (normals inward, facing the head);
   // head: sphere of radius 10 with a neck (box) pointing along −z; joint space 1.5 mm.
-  auto cup = test::icosphere(V::Zero(), 11.5, 4);
-  mesh::TriangleMesh socket;
-  socket.vertices = cup.vertices;
-  for (const auto& t : cup.triangles) {
-    const V c = (cup.vertices[t[0]] + cup.vertices[t[1]] + cup.vertices[t[2]]) / 3;
-    if (c.z() > -2) socket.triangles.push_back({t[0], t[2], t[1]});
-  }
+  const auto socket = test::inward_cup(11.5, 4, -2);
   auto head = test::icosphere(V::Zero(), 10, 4);
   const auto neck = test::box(V(-3, -3, -30), V(3, 3, -6));
   const auto nv = static_cast<std::int32_t>(head.vertices.size());
@@ -363,13 +357,7 @@ TEST(Collision, RadialPruningGivesTheSameAnswerWithFewerPairs) {
 // save node pairs. Seed mode keeps the sphere-only broad phase: its answers come from the
 // leaf pairs the spheres let through, so it must not change with the switch either.
 TEST(Collision, SlabPruningGivesTheSameContactsWithFewerPairs) {
-  auto cup = test::icosphere(V::Zero(), 10.3, 4);
-  mesh::TriangleMesh socket;
-  socket.vertices = cup.vertices;
-  for (const auto& t : cup.triangles) {
-    const V c = (cup.vertices[t[0]] + cup.vertices[t[1]] + cup.vertices[t[2]]) / 3;
-    if (c.z() > -1) socket.triangles.push_back({t[0], t[2], t[1]});
-  }
+  const auto socket = test::inward_cup(10.3, 4, -1);
   const auto head = test::icosphere(V::Zero(), 10, 4);
   const auto ps = make_body(socket), fh = make_body(head);
   std::mt19937_64 rng(5);

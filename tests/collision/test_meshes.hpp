@@ -99,6 +99,19 @@ inline mesh::TriangleMesh lumpy_sphere(std::mt19937_64& rng, const Eigen::Vector
   return m;
 }
 
+/// A socket: the triangles of an icosphere about the origin whose centroid lies above z = `cut`,
+/// reversed so that their normals face inward (towards a head placed inside).
+inline mesh::TriangleMesh inward_cup(double radius, int subdivisions, double cut) {
+  const mesh::TriangleMesh sphere = icosphere(Eigen::Vector3d::Zero(), radius, subdivisions);
+  mesh::TriangleMesh cup;
+  cup.vertices = sphere.vertices;
+  for (const auto& t : sphere.triangles) {
+    const Eigen::Vector3d c = (sphere.vertices[t[0]] + sphere.vertices[t[1]] + sphere.vertices[t[2]]) / 3;
+    if (c.z() > cut) cup.triangles.push_back({t[0], t[2], t[1]});
+  }
+  return cup;
+}
+
 inline Eigen::Isometry3d random_pose(std::mt19937_64& rng, double max_angle_rad, double max_shift) {
   std::normal_distribution<double> n(0, 1);
   std::uniform_real_distribution<double> u(-1, 1);

@@ -3,10 +3,10 @@
 // intersection (exact); minimum distance by branch and bound; penetration depth by flood fill.
 #include "orthosim/collision/collision.hpp"
 
-#include <optional>
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <optional>
 #include <unordered_set>
 
 #include <tbb/parallel_invoke.h>
@@ -215,17 +215,23 @@ struct PairTest {
     return std::max(d, radial);
   }
 
+  /// The radial-interval prune: the nodes' distance intervals from the rotation centres are
+  /// farther apart than `margin` plus the slack (counted in radial_prunes).
+  bool radially_apart(const SphereNode& a, const SphereNode& b, double margin) const {
+    if (slack < 0) return false;
+    const double limit = margin + slack;
+    if (double(a.r_min) - double(b.r_max) > limit || double(b.r_min) - double(a.r_max) > limit) {
+      ++stats.radial_prunes;
+      return true;
+    }
+    return false;
+  }
+
   bool may_touch(std::uint32_t p, std::uint32_t f, double margin) const {
     ++stats.node_pairs_tested;
     const SphereNode& a = pn[p];
     const SphereNode& b = fn[f];
-    if (slack >= 0) {
-      const double limit = margin + slack;
-      if (double(a.r_min) - double(b.r_max) > limit || double(b.r_min) - double(a.r_max) > limit) {
-        ++stats.radial_prunes;
-        return false;
-      }
-    }
+    if (radially_apart(a, b, margin)) return false;
     const Eigen::Vector3d cf = pose.apply(b.centre_d());
     const double rs = double(a.radius) + double(b.radius) + margin;
     return (a.centre_d() - cf).squaredNorm() <= rs * rs;
@@ -432,16 +438,6 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
     return hit && request.stop_at_first;
   };
 
-  // The radial-interval test of PairTest::may_touch (same counters).
-  auto radially_apart = [&](const SphereNode& x, const SphereNode& y) {
-    if (slack < 0) return false;
-    const double limit = thr + slack;
-    if (double(x.r_min) - double(y.r_max) > limit || double(y.r_min) - double(x.r_max) > limit) {
-      ++result.stats.radial_prunes;
-      return true;
-    }
-    return false;
-  };
   std::vector<std::pair<std::uint32_t, std::uint32_t>> stack;
   stack.reserve(256);
   if (test.may_touch(0, 0, thr)) stack.emplace_back(0u, 0u);
@@ -464,7 +460,7 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
       for (std::uint32_t c = a.first + a.count; c-- > a.first;) {
         ++result.stats.node_pairs_tested;
         const SphereNode& ac = pn[c];
-        if (radially_apart(ac, b)) continue;
+        if (test.radially_apart(ac, b, thr)) continue;
         const double rs = double(ac.radius) + double(b.radius) + thr;
         if ((ac.centre_d() - cf).squaredNorm() > rs * rs) continue;
         if (slabs && !(ac.is_leaf() && b.is_leaf())) {
@@ -482,7 +478,7 @@ CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isom
       for (std::uint32_t c = b.first + b.count; c-- > b.first;) {
         ++result.stats.node_pairs_tested;
         const SphereNode& bc = fn[c];
-        if (radially_apart(a, bc)) continue;
+        if (test.radially_apart(a, bc, thr)) continue;
         const Eigen::Vector3d cf = pose.apply(bc.centre_d());
         const double rs = double(a.radius) + double(bc.radius) + thr;
         if ((ca - cf).squaredNorm() > rs * rs) continue;
