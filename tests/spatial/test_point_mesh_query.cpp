@@ -91,6 +91,27 @@ TEST(PointMeshQuery, NodeCoinsKeepTheSearchExactOffTheSurface) {
   }
 }
 
+// Far from the origin the rounding of the bounds' own arithmetic and of the grid entries'
+// float balls grows with the coordinates, and so must the slack. Points 0.02–1 mm off a bumpy
+// sphere 1.5 m from the origin, many of them projecting near shared edges where a neighbour is
+// only µm farther, must get the linear scan's distance through the hierarchy and the grid.
+// (A float coin measured about the unrounded centre, as GCC 12 at -O3 compiled a plain float
+// round trip, failed it: core/float_rounding.hpp, docs/registration.md.)
+TEST(PointMeshQuery, BoundsStayExactFarFromTheOrigin) {
+  auto m = orthosim::test::make_bumpy_sphere(25.0, 48, 30);
+  const Vector3d shift(1200.0, -800.0, 600.0);
+  for (auto& v : m.vertices) v += shift;
+  const PointMeshQuery q(m);
+  auto rng = orthosim::make_stream_rng(17, 0);
+  for (int i = 0; i < 3000; ++i) {
+    const Vector3d p = shift + random_point(rng, 1.0).normalized() * (25.0 + (i % 2 ? 1.0 : -1.0) *
+                                                                               (0.02 + 0.5 * std::abs(orthosim::standard_normal(rng))));
+    const MeshPointResult b = linear_scan(m, p);
+    EXPECT_DOUBLE_EQ(q.closest_point(p).squared_distance, b.squared_distance) << "point " << i;
+    EXPECT_DOUBLE_EQ(q.closest_point_near(p).squared_distance, b.squared_distance) << "point " << i;
+  }
+}
+
 TEST(PointMeshQuery, HintsDoNotChangeTheAnswer) {
   const auto m = orthosim::test::make_bumpy_sphere(25.0, 40, 24);
   const PointMeshQuery q(m);

@@ -11,6 +11,7 @@
 
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/float_rounding.hpp"
 
 namespace orthosim::spatial {
 
@@ -27,19 +28,6 @@ inline double box_distance2(const double* lo, const double* hi, const Eigen::Vec
   return d2;
 }
 
-// Largest float not above x (a lower bound stays a lower bound when stored as float).
-inline float float_below(double x) {
-  float f = static_cast<float>(x);
-  if (static_cast<double>(f) > x) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
-  return f;
-}
-
-// Smallest float not below x.
-inline float float_above(double x) {
-  float f = static_cast<float>(x);
-  if (static_cast<double>(f) < x) f = std::nextafter(f, std::numeric_limits<float>::infinity());
-  return f;
-}
 }  // namespace
 
 // The candidate grid: a dense array of cells over the bounding box grown by the band, each
@@ -465,9 +453,11 @@ const PointMeshQuery::Grid::Entry* PointMeshQuery::build_cell(const Grid& g, con
     Grid::Entry& e = list[k];
     e.slot = slot;
     e.lower = float_below(found[k].first);
-    // The ball's centre is whatever the float offset says; the radius is measured from it.
+    // The ball's centre is whatever the float offset says; the radius is measured from it (read
+    // back as stored: see core/float_rounding.hpp).
     for (int a = 0; a < 3; ++a) e.ball[a] = static_cast<float>(b.s[a] - centre[a]);
-    const Eigen::Vector3d ball = centre + Eigen::Vector3d(e.ball[0], e.ball[1], e.ball[2]);
+    const Eigen::Vector3d ball =
+        centre + Eigen::Vector3d(stored_float(e.ball[0]), stored_float(e.ball[1]), stored_float(e.ball[2]));
     const Corners& t = corners_[static_cast<std::size_t>(slot)];
     const double r = std::max({(t.a - ball).norm(), (t.b - ball).norm(), (t.c - ball).norm()});
     e.radius = float_above(r + g.slack);

@@ -10,6 +10,7 @@
 #include <tbb/parallel_for.h>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/float_rounding.hpp"
 #include "orthosim/geometry/bounding_sphere.hpp"
 
 namespace orthosim::spatial {
@@ -126,15 +127,6 @@ class Builder {
   std::vector<Sphere> spheres_;
 };
 
-float round_up(double x) {
-  const float f = static_cast<float>(x);
-  return static_cast<double>(f) >= x ? f : std::nextafter(f, std::numeric_limits<float>::infinity());
-}
-float round_down(double x) {
-  const float f = static_cast<float>(x);
-  return static_cast<double>(f) <= x ? f : std::nextafter(f, -std::numeric_limits<float>::infinity());
-}
-
 }  // namespace
 
 SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOptions& options) {
@@ -161,8 +153,8 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
       leaf.first = static_cast<std::uint32_t>(t);
       if (options.radial_centre) {
         const Eigen::Vector3d& o = *options.radial_centre;
-        leaf.r_max = round_up(std::max({(a - o).norm(), (c1 - o).norm(), (c2 - o).norm()}));
-        leaf.r_min = std::max(0.0f, round_down(std::sqrt(geometry::closest_point_on_triangle(o, a, c1, c2).squared_distance)));
+        leaf.r_max = float_above(std::max({(a - o).norm(), (c1 - o).norm(), (c2 - o).norm()}));
+        leaf.r_min = std::max(0.0f, float_below(std::sqrt(geometry::closest_point_on_triangle(o, a, c1, c2).squared_distance)));
       } else {
         leaf.r_min = 0;
         leaf.r_max = std::numeric_limits<float>::infinity();
@@ -293,9 +285,10 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
     SphereNode& out = tree.nodes_[index];
     tree.levels_[index] = w.level;
     const Eigen::Vector3f cf = w.sphere.centre.cast<float>();
-    const double err = (cf.cast<double>() - w.sphere.centre).norm();
+    const double err =
+        (Eigen::Vector3d(stored_float(cf.x()), stored_float(cf.y()), stored_float(cf.z())) - w.sphere.centre).norm();
     out.centre[0] = cf.x(), out.centre[1] = cf.y(), out.centre[2] = cf.z();
-    out.radius = round_up(w.sphere.radius + err);
+    out.radius = float_above(w.sphere.radius + err);
     out.r_min = w.r_min;
     out.r_max = w.r_max;
     if (w.child_count == 0) {
