@@ -183,6 +183,9 @@ void report(benchmark::State& state, const SimulationSummary& s, const std::stri
   state.counters[prefix + "r2sd_deg"] = s.rotation_deg.all_2sd;
   state.counters[prefix + "tre_mean_mm"] = s.tre_mm.mean;
   state.counters[prefix + "icp_iters"] = s.mean_icp_iterations / 9.0;
+  // Closest-point passes per start (iterations plus rejected accelerated poses). Not counted
+  // for Open3D, whose loop has no safeguard: one pass per iteration, plus its initial one.
+  if (s.mean_correspondence_passes > 0) state.counters[prefix + "passes"] = s.mean_correspondence_passes / 9.0;
 }
 
 /// ICP-like query points: 25 per pattern point, scattered 3 mm along the surface and 0.65 mm

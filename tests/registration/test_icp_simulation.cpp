@@ -80,6 +80,11 @@ TEST(Icp, RecoversAKnownOffsetWithADensePattern) {
   const IcpResult p = icp(q, camera, Eigen::Isometry3d::Identity(), plain);
   EXPECT_GT(p.iterations, r.iterations);
   EXPECT_LT((offset.inverse() * p.transformation).translation().norm(), 0.05);
+  // Passes: one per iteration, plus one per accelerated pose the safeguard rejected (plain ICP
+  // has none); the accelerated run still needs fewer passes than the plain one.
+  EXPECT_EQ(p.correspondence_passes, p.iterations);
+  EXPECT_GE(r.correspondence_passes, r.iterations);
+  EXPECT_LT(r.correspondence_passes, p.correspondence_passes);
 }
 
 TEST(Icp, PerturbationEscapesALocalMinimum) {
@@ -214,9 +219,11 @@ TEST(Simulation, SummaryStatisticsByHand) {
     trials[(std::size_t)i].rms = i + 1.0;
     trials[(std::size_t)i].translation_error_mm = Vector3d(tx[i], 0, 0);
     trials[(std::size_t)i].tre_mm = {double(i), double(10 + i)};
+    trials[(std::size_t)i].correspondence_passes = 100 + 10 * i;
   }
   const SimulationSummary s = summarise(trials);
   EXPECT_DOUBLE_EQ(s.accuracy_rms_mm, 2.0);
+  EXPECT_DOUBLE_EQ(s.mean_correspondence_passes, 110.0);
   // x: mean 3, SD sqrt((4+1+9)/2) = sqrt(7).
   EXPECT_NEAR(s.translation_mm.axis_2sd.x(), 2 * std::sqrt(7.0), 1e-12);
   EXPECT_EQ(s.translation_mm.axis_2sd.y(), 0.0);

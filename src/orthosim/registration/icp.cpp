@@ -43,10 +43,12 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
   for (const auto& p : points) c += p;
   c /= static_cast<double>(n);
 
+  IcpResult result;
   // Steps 1–2 for pose t: closest facet and point of each transformed point (through the
   // point's remembered neighbourhood: points move little between iterations); returns the RMS
   // distance to the surface.
   auto correspond = [&](const Eigen::Isometry3d& t) {
+    ++result.correspondence_passes;
     double e2 = 0;
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3d q = t * points[i];
@@ -62,7 +64,6 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
     return std::sqrt(e2 / static_cast<double>(n));
   };
 
-  IcpResult result;
   Eigen::Isometry3d pose = initial;
   Vector6d u = parameters_of(pose, c);
   Vector6d last_plain = u;  // the plain ICP step behind the current (maybe accelerated) pose

@@ -38,6 +38,9 @@ struct IcpResult {
   /// RMS distance (mm) from the transformed points to the model surface.
   double rms = 0;
   int iterations = 0;
+  /// Closest-point passes over all the points: one per iteration, plus one for each
+  /// accelerated pose the safeguard rejected (the cost of the registration: ≈ all its time).
+  int correspondence_passes = 0;
   bool converged = false;
 };
 

@@ -78,6 +78,7 @@ PerturbedIcpResult icp_with_perturbations(const spatial::PointMeshQuery& surface
   for (std::size_t k = 0; k < starts.size(); ++k) {
     const IcpResult r = icp(surface, points, starts[k] * initial, criteria, workspace);
     out.total_iterations += r.iterations;
+    out.total_correspondence_passes += r.correspondence_passes;
     if (r.rms < out.best.rms) {
       out.best = r;
       out.best_start = static_cast<int>(k);
@@ -124,6 +125,7 @@ RegistrationTrial simulate_trial(const spatial::PointMeshQuery& surface,
   trial.rms = r.best.rms;
   trial.best_start = r.best_start;
   trial.icp_iterations = r.total_iterations;
+  trial.correspondence_passes = r.total_correspondence_passes;
   trial.converged = r.best.converged;
   // Errors against the identity gold standard.
   trial.translation_error_mm = trial.transformation.translation();
@@ -167,6 +169,7 @@ SimulationSummary summarise(std::vector<RegistrationTrial> trials) {
     rms.push_back(t.rms);
     s.accuracy_rms_mm += t.rms / n;
     s.mean_icp_iterations += t.icp_iterations / n;
+    s.mean_correspondence_passes += t.correspondence_passes / n;
     s.converged += t.converged ? 1 : 0;
     if (t.best_start >= 0 && t.best_start < 9) s.best_start_counts[static_cast<std::size_t>(t.best_start)]++;
     tre.insert(tre.end(), t.tre_mm.begin(), t.tre_mm.end());

@@ -64,6 +64,7 @@ struct PerturbedIcpResult {
   IcpResult best;
   int best_start = 0;        ///< 0 = original, 1..8 = Table 4-1's perturbations
   int total_iterations = 0;  ///< summed over the nine runs
+  int total_correspondence_passes = 0;  ///< summed over the nine runs (IcpResult)
 };
 PerturbedIcpResult icp_with_perturbations(const spatial::PointMeshQuery& surface,
                                           std::span<const Eigen::Vector3d> points,
@@ -77,6 +78,7 @@ struct RegistrationTrial {
   double rms = 0;                 ///< of the chosen start (mm)
   int best_start = 0;             ///< 0 = original, 1..8 = Table 4-1's perturbations
   int icp_iterations = 0;         ///< summed over the starts
+  int correspondence_passes = 0;  ///< closest-point passes, summed over the starts
   bool converged = false;         ///< the chosen start met the RMS-change criterion
   Eigen::Vector3d translation_error_mm = Eigen::Vector3d::Zero();
   Eigen::Vector3d rotation_error_deg = Eigen::Vector3d::Zero();  ///< Euler XYZ, R = Rx·Ry·Rz
@@ -112,6 +114,7 @@ struct SimulationSummary {
   Consistency rotation_deg;    ///< Fig. 4-9
   Distribution tre_mm;         ///< over every iteration and target
   double mean_icp_iterations = 0;
+  double mean_correspondence_passes = 0;  ///< per Monte-Carlo iteration (all starts)
   int converged = 0;
   std::vector<int> best_start_counts = std::vector<int>(9, 0);
   std::vector<RegistrationTrial> trials;

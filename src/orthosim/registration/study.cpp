@@ -205,6 +205,7 @@ nlohmann::json summary_to_json(const SimulationSummary& s, bool trials) {
       {"consistency_2sd", {{"translation_mm", consistency(s.translation_mm)}, {"rotation_deg", consistency(s.rotation_deg)}}},
       {"tre_mm", {{"mean", s.tre_mm.mean}, {"p95", s.tre_mm.p95}, {"max", s.tre_mm.max}}},
       {"mean_icp_iterations", s.mean_icp_iterations},
+      {"mean_correspondence_passes", s.mean_correspondence_passes},
       {"converged", s.converged},
       {"best_start_counts", s.best_start_counts},
       {"euler", "XYZ, R = Rx·Ry·Rz (appendix A), degrees"}};
@@ -217,6 +218,7 @@ nlohmann::json summary_to_json(const SimulationSummary& s, bool trials) {
                       {"tre_mm", t.tre_mm},
                       {"best_start", t.best_start},
                       {"icp_iterations", t.icp_iterations},
+                      {"correspondence_passes", t.correspondence_passes},
                       {"converged", t.converged}});
     }
     j["trials"] = list;

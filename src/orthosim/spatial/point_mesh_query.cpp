@@ -214,6 +214,11 @@ inline bool PointMeshQuery::farther_than(const SlotBound& b, const Eigen::Vector
   // The ball of radius r about s (no square root): |v| − r > best.
   const double reach = best_d + b.r;
   if (v2 > reach * reach) return true;
+  return coin_farther_than(b, vx, vy, vz, v2, best2);
+}
+
+inline bool PointMeshQuery::coin_farther_than(const SlotBound& b, double vx, double vy, double vz, double v2,
+                                              double best2) {
   // The coin: off its faces by |α| − t, off its rim by |w| − r.
   const double alpha = vx * b.n[0] + vy * b.n[1] + vz * b.n[2];
   const double off_face = std::max(0.0, std::abs(alpha) - b.t);
@@ -561,7 +566,10 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
       const double bx = q.x() - entry.ball[0], by = q.y() - entry.ball[1], bz = q.z() - entry.ball[2];
       const double reach = bound + static_cast<double>(entry.radius);
       if (bx * bx + by * by + bz * bz > reach * reach) continue;
-      if (farther_than(bounds_[static_cast<std::size_t>(entry.slot)], p, bound, bound2)) continue;
+      // The coin alone: its own ball is the entry's (about the same centre, as stored in float).
+      const SlotBound& coin = bounds_[static_cast<std::size_t>(entry.slot)];
+      const double vx = p.x() - coin.s[0], vy = p.y() - coin.s[1], vz = p.z() - coin.s[2];
+      if (coin_farther_than(coin, vx, vy, vz, vx * vx + vy * vy + vz * vz, bound2)) continue;
       const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
       r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
     }

@@ -143,6 +143,8 @@ class PointMeshQuery {
   };
   static SlotBound coin_of(const Corners* run, std::size_t count, double slack);
   static bool farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2);
+  /// The coin part of farther_than (without its ball), for v = p − s with |v|² = v2.
+  static bool coin_farther_than(const SlotBound& b, double vx, double vy, double vz, double v2, double best2);
 
   void build(std::vector<std::int32_t>& order, const std::vector<Eigen::Vector3d>& centroids,
              int leaf_size);
