@@ -1,7 +1,7 @@
 #pragma once
 // A float as it is stored, read back as a double; and doubles rounded to float up or down.
 //
-// Bounds that are stored in float (sphere centres and radii, coins, grid-entry balls) are made
+// Bounds that are stored in float (sphere-tree centres and radii, grid-entry balls) are made
 // rigorous by measuring them from the float as stored: radius = max |corner − centre as
 // stored|. The obvious static_cast<double>(static_cast<float>(x)) is not enough with Debian
 // 12's GCC 12.2 at -O3: where the three components are vectorised, it was seen to forward the
