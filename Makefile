@@ -25,7 +25,7 @@ test: build
 
 $(BUILD_ASAN)/CMakeCache.txt:
 	cmake -S . -B $(BUILD_ASAN) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DORTHOSIM_SANITIZE=ON \
-	      -DORTHOSIM_BUILD_BENCH=OFF $(CMAKE_ARGS)
+	      -DCMAKE_CXX_FLAGS_RELWITHDEBINFO='-O1 -g1 -DNDEBUG' -DORTHOSIM_BUILD_BENCH=OFF $(CMAKE_ARGS)
 
 # Leak checking is off: the prebuilt Open3D/TBB runtimes keep process-lifetime allocations.
 test-asan: deps $(BUILD_ASAN)/CMakeCache.txt
@@ -52,7 +52,8 @@ bench: build
 # corpus; new inputs that add coverage are merged back, minimised, into tests/fuzz/corpus/<t>/.
 FUZZ_SECONDS ?= 60
 BUILD_FUZZ   ?= build-fuzz
-fuzz: deps
+fuzz:
+	@ORTHOSIM_EXTRA_PACKAGES="clang libclang-rt-14-dev" bash scripts/install-deps.sh
 	cmake -S . -B $(BUILD_FUZZ) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
 	      -DORTHOSIM_FUZZ=ON -DORTHOSIM_SANITIZE=ON -DORTHOSIM_BUILD_BENCH=OFF $(CMAKE_ARGS)
 	cmake --build $(BUILD_FUZZ) -j $(JOBS) --target $$(for f in tests/fuzz/*.cpp; do printf 'fuzz_%s ' $$(basename $$f .cpp); done)

@@ -16,9 +16,10 @@ packages=(
   libopenvdb-dev libboost-iostreams-dev  # level sets: phantoms, resection volumes
   libopen3d-dev          # Open3D: ball pivoting (seed resection), peer ICP in benchmarks
   libfcl-dev             # peer collision library in benchmarks
-  clang libclang-rt-14-dev  # libFuzzer targets (make fuzz)
   chromium               # the report's browser test (headless screenshot of report.html)
 )
+# Packages only one target needs (make fuzz: clang libclang-rt-14-dev) come through here, so that
+# `make test` on a clean machine does not download a second compiler.
 if [ -n "${ORTHOSIM_EXTRA_PACKAGES:-}" ]; then
   # shellcheck disable=SC2206
   packages+=(${ORTHOSIM_EXTRA_PACKAGES})

@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "command.hpp"
+#include "json_values.hpp"
 #include "orthosim/anatomy/alpha_angle.hpp"
 #include "orthosim/anatomy/landmarks.hpp"
 #include "orthosim/core/error.hpp"
@@ -27,10 +28,6 @@ struct AlphaOptions {
   bool json = false;
   std::string out;
 };
-
-nlohmann::json finite_or_null(double x) {
-  return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr);
-}
 
 void run_alpha(const AlphaOptions& o) {
   const mesh::TriangleMesh femur = mesh::read_mesh(o.femur);

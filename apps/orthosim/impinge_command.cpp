@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "command.hpp"
+#include "json_values.hpp"
 #include "orthosim/core/json_input.hpp"
 #include "orthosim/anatomy/frames.hpp"
 #include "orthosim/anatomy/landmarks.hpp"
@@ -43,8 +44,6 @@ Eigen::Isometry3d read_pose(const std::string& path) {
     throw InputError(path, "missing \"pelvis_from_femur\" (a 4x4 row-major matrix, mm)");
   return parse_matrix4_json(doc["pelvis_from_femur"], path);
 }
-
-nlohmann::json finite_or_null(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
 
 void run(const ImpingeOptions& o) {
   collision::CollisionRequest rq;

@@ -15,7 +15,7 @@ namespace {
 
 using nlohmann::json;
 
-const Eigen::Vector3d kTrue(-27.34, -0.03, -201.36);  // Table 3-3 mean
+const Eigen::Vector3d kSessionTruth = phantom::UsSessionSimulation().true_offset_mm;  // Table 3-3 mean
 
 phantom::UsSessionSimulation default_sim(std::uint64_t seed) {
   phantom::UsSessionSimulation sim;  // 30 frames, 0.25 mm, CMM (−27, 0, −202), A-lines
@@ -38,7 +38,7 @@ TEST(UsSession, CalibrationRecoversTheOffsetOverFiveSessions) {
     EXPECT_LT(c.rms_after_refit_mm, c.rms_before_refit_mm);
     // Each session within 4 of its own standard errors (plus the centre's uncertainty).
     for (int k = 0; k < 3; ++k) {
-      EXPECT_LT(std::abs(c.calibration.offset_mm(k) - kTrue(k)), 4.0 * c.calibration.offset_std_mm(k) + 0.1);
+      EXPECT_LT(std::abs(c.calibration.offset_mm(k) - kSessionTruth(k)), 4.0 * c.calibration.offset_std_mm(k) + 0.1);
     }
     // Table 3-1 analogue: the mechanical points' sphere fit RMS ≈ the radial noise.
     ASSERT_TRUE(c.centre_fit.has_value());
@@ -47,7 +47,7 @@ TEST(UsSession, CalibrationRecoversTheOffsetOverFiveSessions) {
     before += c.calibration.rms_before_mm / 5.0;
     after += c.calibration.rms_after_mm / 5.0;
   }
-  EXPECT_LT((mean - kTrue).norm(), 0.15);
+  EXPECT_LT((mean - kSessionTruth).norm(), 0.15);
   EXPECT_GT(before, 3.0 * after);
   EXPECT_GT(after, 0.75 * floor);
   EXPECT_LT(after, 1.25 * floor);

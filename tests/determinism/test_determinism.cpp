@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "support/cli.hpp"
+#include "support/sanitizer.hpp"
 
 namespace orthosim {
 namespace {
@@ -116,6 +117,8 @@ TEST(Determinism, PivotPosesAndPivotCalibration) {
 }
 
 TEST(Determinism, RegistrationPatternMonteCarloAndStudy) {
+  ORTHOSIM_RELEASE_SUITE_ONLY("3 min; thread independence does not depend on the sanitizer, and "
+                              "test_registration runs the same code");
   expect_thread_independent("register pattern --points 30 --seed 9 --out OUT/pattern.csv");
   test::TempDir d;
   const auto pattern = d / "pattern.csv";
@@ -138,11 +141,8 @@ TEST(Determinism, ImpingementVerification) {
 }
 
 TEST(Determinism, PhantomRomAndResection) {
-#if defined(__SANITIZE_ADDRESS__)
-  // Seven minutes under ASan on 2 cores (the resection's level set); the Release suite, which CI
-  // also runs, covers it, and thread independence does not depend on the sanitizer.
-  GTEST_SKIP() << "runs in the Release suite only (too slow under AddressSanitizer)";
-#endif
+  ORTHOSIM_RELEASE_SUITE_ONLY("7 min (the resection's level set); thread independence does not "
+                              "depend on the sanitizer");
   test::TempDir d;
   ASSERT_EQ(test::run_cli("phantom hip --variant cam --facets 12000 --out " + (d / "cam").string()).exit_code, 0);
   expect_thread_independent("phantom hip --variant cam --facets 12000 --out OUT/phantom");

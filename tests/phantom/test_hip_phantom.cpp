@@ -16,6 +16,7 @@
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/phantom/hip_phantom.hpp"
 #include "support/cli.hpp"
+#include "support/sanitizer.hpp"
 
 namespace {
 using namespace orthosim;
@@ -98,6 +99,7 @@ std::vector<Vector3d> region_vertices(const mesh::TriangleMesh& m, const std::ve
 }
 
 TEST(HipPhantom, EveryVariantAndSideIsAClosedOutwardManifoldAtTwoResolutions) {
+  ORTHOSIM_RELEASE_SUITE_ONLY("2 min; the other HipPhantom tests build every variant once");
   for (auto v : {HipVariant::kHealthy, HipVariant::kCam, HipVariant::kPincer, HipVariant::kMixed}) {
     for (auto s : {HipSide::kLeft, HipSide::kRight}) {
       for (std::size_t facets : {kLow, kMedium}) {

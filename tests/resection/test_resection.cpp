@@ -19,6 +19,7 @@
 #include "orthosim/resection/swept_volume.hpp"
 #include "orthosim/rom/motion.hpp"
 #include "support/cli.hpp"
+#include "support/sanitizer.hpp"
 
 namespace orthosim::resection {
 namespace {
@@ -53,6 +54,7 @@ TEST(Fixture, BonesAreValidSolidsAndFreeAtNeutral) {
 }
 
 TEST(SweptVolume, MatchesBruteForceCountAtTwiceTheResolution) {
+  ORTHOSIM_RELEASE_SUITE_ONLY("4 min; SweptVolume.SeparatesTwoLesionsIntoWatertightRegions sweeps too");
   Fixture f({cam_bump()}, false, 15);
   const double margin = 0.5, voxel = 0.5;
   SweptPelvis u(*f.pelvis_body, {f.poses}, Eigen::Vector3d::Zero(), margin);

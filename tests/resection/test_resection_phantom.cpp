@@ -14,6 +14,7 @@
 #include "orthosim/resection/resection.hpp"
 #include "orthosim/rom/hip_setup.hpp"
 #include "orthosim/rom/motion.hpp"
+#include "support/sanitizer.hpp"
 
 namespace orthosim::resection {
 namespace {
@@ -59,6 +60,8 @@ double clock_gap_h(double a, double b) {
 }
 
 TEST(PhantomResection, CamFemurResectedToTheHealthyIr90ReachesItOnTheCamSide) {
+  ORTHOSIM_RELEASE_SUITE_ONLY("7 min; Plan.ClosedLoopReachesTheTargetWithTheVolumeMethod and the demo "
+                              "run the volume method's closed loop");
   const auto& cam = phantom_of(phantom::HipVariant::kCam);
   const double target = healthy_ir90_deg();
   ResectionOptions o;
@@ -114,6 +117,7 @@ TEST(PhantomResection, HealthyFemurWithAReachableTargetRemovesNothing) {
 }
 
 TEST(PhantomResection, SeedMethodGivesAClosedSurfaceAndAClosedLoopWithoutHollowingTheFemur) {
+  ORTHOSIM_RELEASE_SUITE_ONLY("8 min; Plan.SeedMethodGivesAClosedSurfaceAndAClosedLoop runs the seed method");
   const auto& cam = phantom_of(phantom::HipVariant::kCam);
   const double target = healthy_ir90_deg();
   ResectionOptions o;
