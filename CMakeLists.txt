@@ -19,10 +19,9 @@ option(ORTHOSIM_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 # Unity batches: every file pays again for Eigen, nlohmann json, TBB and GoogleTest, and CLI11 2.1
 # (header-only) emits ~120 kB of code into each file that includes it. Compiled file by file, the
 # two builds of CI overran its time; in batches a clean Release build needs 1,160 s of compiler
-# time instead of 2,580 s (2.0 GHz Xeon). The price:
-# names at namespace scope, anonymous namespaces included, must not repeat across the files of a
-# target (the compiler reports a clash), and a one-file edit recompiles its batch. Turn it off
-# for quick edit-compile cycles.
+# time instead of 2,580 s (2.0 GHz Xeon). The price: names at namespace scope, anonymous
+# namespaces included, must not repeat across the files of a target (the compiler reports a
+# clash), and a one-file edit recompiles its batch. Turn it off for quick edit-compile cycles.
 option(ORTHOSIM_UNITY_BUILD "Compile each target in unity batches (faster clean builds)" ON)
 set(CMAKE_UNITY_BUILD ${ORTHOSIM_UNITY_BUILD})
 
