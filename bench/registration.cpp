@@ -183,7 +183,7 @@ void report(benchmark::State& state, const SimulationSummary& s, const std::stri
   state.counters[prefix + "r2sd_deg"] = s.rotation_deg.all_2sd;
   state.counters[prefix + "tre_mean_mm"] = s.tre_mm.mean;
   state.counters[prefix + "icp_iters"] = s.mean_icp_iterations / 9.0;
-  // Closest-point passes per start (iterations plus rejected accelerated poses). Not counted
+  // Closest-point passes per start (iterations plus rejected guarded poses). Not counted
   // for Open3D, whose loop has no safeguard: one pass per iteration, plus its initial one.
   if (s.mean_correspondence_passes > 0) state.counters[prefix + "passes"] = s.mean_correspondence_passes / 9.0;
 }
@@ -290,9 +290,12 @@ BENCHMARK(BM_StudyOurs)->Unit(benchmark::kMillisecond)->UseRealTime()->Iteration
 // The same study on one TBB thread: its wall time is the study's CPU cost, free of idle
 // workers spinning (which the all-thread CPU counter above includes) and of how the other
 // core happens to be loaded; with BM_StudyOurs it shows how well the two cores are used.
+// The argument is the ICP step (IcpStep: 0 point-to-point, 1 Anderson, 2 Gauss–Newton, the
+// default), so that the steps are compared in the same run.
 void BM_StudyOursOneThread(benchmark::State& state) {
   Setup& s = setup();
-  const SimulationParameters p = study_parameters();
+  SimulationParameters p = study_parameters();
+  p.criteria.step = static_cast<IcpStep>(state.range(0));
   SimulationSummary summary;
   tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
   // The first study also fills the candidate grid's lists (when no earlier benchmark of this
@@ -307,7 +310,13 @@ void BM_StudyOursOneThread(benchmark::State& state) {
   state.counters["last_s"] = seconds.back();
   report(state, summary);
 }
-BENCHMARK(BM_StudyOursOneThread)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+BENCHMARK(BM_StudyOursOneThread)
+    ->Arg(static_cast<int>(IcpStep::gauss_newton))
+    ->Arg(static_cast<int>(IcpStep::anderson))
+    ->ArgNames({"step"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(3);
 
 void BM_StudyOpen3D(benchmark::State& state) {
   Setup& s = setup();

@@ -163,6 +163,7 @@ void add_pattern(CLI::App& group) {
 // ---------------------------------------------------------------- register simulate
 struct SimulateOptions {
   std::string model = "builtin:femur", pattern, landmarks, roi, targets, init_landmarks, out;
+  std::string icp_step = "gauss-newton";
   double point_variation = 3.0, human = 0.5, segmentation = 0.3, tracking = 0.25;
   double init_trans = 0, init_rot = 0, landmark_noise = 1.0, delta = 5, theta = 5;
   int mc = 100, icp_max = 100;
@@ -189,7 +190,10 @@ void add_simulate(CLI::App& group) {
   cmd->add_option("--theta", o->theta, "rotational perturbation θ (degrees, Table 4-1)")->capture_default_str();
   cmd->add_option("--mc", o->mc, "Monte-Carlo iterations")->capture_default_str();
   cmd->add_option("--icp-max-iterations", o->icp_max, "ICP iteration limit per start")->capture_default_str();
-  cmd->add_flag("--plain-icp", o->plain, "Fig. 4-1 without Anderson acceleration");
+  auto* step = cmd->add_option("--icp-step", o->icp_step,
+                               "ICP step: gauss-newton, anderson (accelerated point-to-point) or point-to-point (Fig. 4-1)")
+                   ->capture_default_str();
+  cmd->add_flag("--plain-icp", o->plain, "Fig. 4-1 exactly: the same as --icp-step point-to-point")->excludes(step);
   cmd->add_option("--targets", o->targets, "TRE target points (default: anterosuperior head–neck junction)");
   cmd->add_option("--seed", o->seed, "seed")->capture_default_str();
   cmd->add_flag("--trials", o->trials, "include every Monte-Carlo iteration in the output");
@@ -204,7 +208,8 @@ void add_simulate(CLI::App& group) {
     p.monte_carlo = o->mc;
     p.seed = o->seed;
     p.criteria.max_iterations = o->icp_max;
-    p.criteria.accelerate = !o->plain;
+    p.criteria.step = o->plain ? registration::IcpStep::point_to_point
+                               : registration::parse_icp_step(o->icp_step, "--icp-step");
     std::optional<std::pair<double, double>> roi;
     if (!o->roi.empty()) roi = registration::parse_range(o->roi, "--roi-z");
     // Check the output location before the work.

@@ -87,8 +87,10 @@ TEST(HostileStudy, WrongTypes) {
   doc["experiments"][0] = 3;
   expect_error(study_error(doc), "experiment 1: must be a JSON object");
   doc = study_doc();
-  doc["defaults"]["accelerate"] = "yes";
-  expect_error(study_error(doc), "\"accelerate\" must be true or false");
+  doc["defaults"]["icp_step"] = true;
+  expect_error(study_error(doc), "\"icp_step\" must be");
+  doc["defaults"]["icp_step"] = "newton";
+  expect_error(study_error(doc), "unknown ICP step 'newton'");
   doc = study_doc();
   doc["model"] = 1;
   expect_error(study_error(doc), "\"model\" must be a path");

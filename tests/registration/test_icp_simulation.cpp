@@ -1,5 +1,5 @@
 // ICP and the Monte-Carlo simulator on analytic surfaces: exact recovery without noise, a known
-// offset recovered, the perturbation scheme escaping a constructed local minimum, identical
+// offset recovered, every ICP step stopping at the same minimum, the perturbation scheme escaping a constructed local minimum, identical
 // results for 1 and 2 threads, the 2·SD statistics, and degenerate patterns refused.
 #include <gtest/gtest.h>
 
@@ -11,6 +11,7 @@
 #include "orthosim/core/random.hpp"
 #include "orthosim/core/transform.hpp"
 #include "orthosim/core/units.hpp"
+#include "orthosim/geometry/rigid_fit.hpp"
 #include "orthosim/registration/icp.hpp"
 #include "orthosim/registration/simulation.hpp"
 #include "spatial/analytic_surfaces.hpp"
@@ -75,16 +76,24 @@ TEST(Icp, RecoversAKnownOffsetWithADensePattern) {
   EXPECT_LT(r.rms, 0.01);
   // Plain point-to-point ICP (Fig. 4-1 without acceleration) heads to the same pose, slower.
   IcpCriteria plain;
-  plain.accelerate = false;
+  plain.step = IcpStep::point_to_point;
   plain.max_iterations = 2000;
   const IcpResult p = icp(q, camera, Eigen::Isometry3d::Identity(), plain);
   EXPECT_GT(p.iterations, r.iterations);
   EXPECT_LT((offset.inverse() * p.transformation).translation().norm(), 0.05);
-  // Passes: one per iteration, plus one per accelerated pose the safeguard rejected (plain ICP
-  // has none); the accelerated run still needs fewer passes than the plain one.
+  // Passes: one per iteration, plus one per guarded pose the safeguard rejected (plain ICP
+  // has none); the guarded steps still need fewer passes than the plain one.
   EXPECT_EQ(p.correspondence_passes, p.iterations);
   EXPECT_GE(r.correspondence_passes, r.iterations);
   EXPECT_LT(r.correspondence_passes, p.correspondence_passes);
+  // The Anderson-accelerated fit reaches the same pose too.
+  IcpCriteria anderson;
+  anderson.step = IcpStep::anderson;
+  const IcpResult a = icp(q, camera, Eigen::Isometry3d::Identity(), anderson);
+  EXPECT_TRUE(a.converged);
+  EXPECT_LT((offset.inverse() * a.transformation).translation().norm(), 0.01);
+  EXPECT_LT(rotation_error_deg(offset.inverse() * a.transformation), 0.01);
+  EXPECT_LT(a.correspondence_passes, p.correspondence_passes);
 }
 
 TEST(Icp, PerturbationEscapesALocalMinimum) {
@@ -112,6 +121,119 @@ TEST(Icp, PerturbationEscapesALocalMinimum) {
   EXPECT_LT(multi.best.rms, 1e-3) << multi.best.iterations << " " << multi.best.converged << "\n" << multi.best.transformation.matrix();
   EXPECT_NE(multi.best_start, 0);
   EXPECT_LT(multi.best.transformation.translation().norm(), 0.05);
+}
+
+// An anisotropic hill: its slopes, tilt and elongation pin all six degrees of freedom, so the
+// sum of squared distances has one well-defined minimum near the identity.
+const mesh::TriangleMesh& hill_mesh() {
+  static const mesh::TriangleMesh m = test::make_height_field(
+      [](double x, double y) { return 6.0 * std::exp(-(x * x) / (2 * 3.0 * 3.0) - (y * y) / (2 * 2.2 * 2.2)); },
+      -15, 15, -15, 15, 150);
+  return m;
+}
+
+// Points on the hill, each moved off the surface by σ = 0.3 mm (fixed seed): a residual at the
+// minimum, as in a real registration.
+std::vector<Vector3d> noisy_hill_points(const spatial::PointMeshQuery& q) {
+  auto rng = make_stream_rng(7, 0);
+  std::vector<Vector3d> out;
+  for (double x = -6; x <= 6; x += 1.5)
+    for (double y = -6; y <= 6; y += 1.5) {
+      const Vector3d on = q.closest_point(Vector3d(x, y, 6.0 * std::exp(-(x * x) / 18.0 - (y * y) / 9.68))).point;
+      out.push_back(on + 0.3 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng)));
+    }
+  return out;
+}
+
+TEST(Icp, EveryStepStopsAtTheSameMinimumOfTheDistances) {
+  const spatial::PointMeshQuery q(hill_mesh());
+  const auto points = noisy_hill_points(q);
+  const Eigen::Isometry3d start = make_isometry(Vector3d(1.5, -1.0, 0.8), Vector3d(deg_to_rad(2.0), 0, deg_to_rad(-3.0)));
+  IcpCriteria tight;
+  tight.rms_change_mm = 1e-13;
+  tight.max_iterations = 20000;
+  std::vector<IcpResult> results;
+  for (IcpStep step : {IcpStep::gauss_newton, IcpStep::anderson, IcpStep::point_to_point}) {
+    tight.step = step;
+    results.push_back(icp(q, points, start, tight));
+    EXPECT_TRUE(results.back().converged) << icp_step_name(step);
+  }
+  EXPECT_GT(results[0].rms, 0.1);  // a residual: the minimum is not a perfect fit
+  for (std::size_t k = 1; k < results.size(); ++k) {
+    const Eigen::Isometry3d diff = results[0].transformation.inverse() * results[k].transformation;
+    EXPECT_LT(diff.translation().norm(), 1e-4) << k;
+    EXPECT_LT(rotation_error_deg(diff), 1e-4) << k;
+    EXPECT_NEAR(results[k].rms, results[0].rms, 1e-9) << k;
+  }
+  // The Gauss–Newton pose is a fixed point of Fig. 4-1's step: the paired fit to its closest
+  // points returns it.
+  std::vector<Vector3d> closest;
+  for (const auto& p : points) closest.push_back(q.closest_point(results[0].transformation * p).point);
+  const Eigen::Isometry3d refit = geometry::fit_rigid(points, closest, {}, "test").target_from_source;
+  EXPECT_LT((refit.inverse() * results[0].transformation).translation().norm(), 1e-6);
+  // Gauss–Newton needs the fewest passes, point-to-point by far the most.
+  EXPECT_LT(results[0].correspondence_passes, results[1].correspondence_passes);
+  EXPECT_LT(results[1].correspondence_passes, results[2].correspondence_passes);
+}
+
+TEST(Icp, GaussNewtonStepsPullAFarStartOntoTheSurface) {
+  // A Table 4-1 start (5 mm in x and y, 5° about z) plus 4 mm off a gently curved cap (radius
+  // 25 mm), points 0.5 mm off the surface: two Gauss–Newton steps bring them to the minimum,
+  // point-to-point ICP is still creeping.
+  const spatial::PointMeshQuery q(sphere_mesh());
+  auto rng = make_stream_rng(7, 1);
+  std::vector<Vector3d> points;
+  for (const auto& c : cap_pattern(q, 40)) {
+    points.push_back(c + 0.5 * Vector3d(standard_normal(rng), standard_normal(rng), standard_normal(rng)));
+  }
+  const Eigen::Isometry3d start = make_isometry(Vector3d(5, 5, 4), Vector3d(0, 0, deg_to_rad(5.0)));
+  EXPECT_GT(rms_to_surface(q, points, start), 4.0);
+  IcpCriteria two_steps;
+  two_steps.max_iterations = 3;
+  IcpCriteria full;
+  std::vector<IcpResult> early, converged;
+  for (IcpStep step : {IcpStep::gauss_newton, IcpStep::anderson, IcpStep::point_to_point}) {
+    two_steps.step = full.step = step;
+    early.push_back(icp(q, points, start, two_steps));
+    converged.push_back(icp(q, points, start, full));
+  }
+  EXPECT_EQ(early[0].correspondence_passes, 3);  // no step rejected
+  EXPECT_LT(early[0].rms, converged[0].rms + 0.01);
+  EXPECT_GT(early[2].rms, 3.0 * early[0].rms);
+  EXPECT_TRUE(converged[0].converged);
+  EXPECT_LT(converged[0].correspondence_passes, converged[1].correspondence_passes);
+  EXPECT_LT(converged[1].correspondence_passes, converged[2].correspondence_passes);
+}
+
+TEST(Icp, ARejectedGaussNewtonStepIsReplacedByThePlainStep) {
+  // 4 mm above a steep hill (crest radius ≈ 0.8 mm) the linearised distances overshoot: the
+  // safeguard replaces the step by Fig. 4-1's step from the same pose (one extra pass), which
+  // lands exactly where point-to-point ICP does, and the registration goes on accelerated.
+  const spatial::PointMeshQuery q(hill_mesh());
+  const auto points = noisy_hill_points(q);
+  const Eigen::Isometry3d start = make_isometry(Vector3d(5, 5, 4), Vector3d(0, 0, deg_to_rad(5.0)));
+  IcpCriteria one_step;
+  one_step.max_iterations = 2;
+  const IcpResult gn = icp(q, points, start, one_step);
+  one_step.step = IcpStep::point_to_point;
+  const IcpResult pp = icp(q, points, start, one_step);
+  EXPECT_EQ(gn.correspondence_passes, 3);
+  EXPECT_EQ(pp.correspondence_passes, 2);
+  EXPECT_EQ(gn.rms, pp.rms);
+  EXPECT_TRUE(gn.transformation.isApprox(pp.transformation, 1e-12));
+}
+
+TEST(Icp, StepNamesRoundTripAndUnknownNamesAreRefused) {
+  for (IcpStep step : {IcpStep::gauss_newton, IcpStep::anderson, IcpStep::point_to_point}) {
+    EXPECT_EQ(parse_icp_step(icp_step_name(step), "test"), step);
+  }
+  try {
+    (void)parse_icp_step("levenberg", "study.json");
+    FAIL() << "an unknown step name must be refused";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("study.json"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("levenberg"), std::string::npos);
+  }
 }
 
 TEST(Simulation, IdenticalResultsForOneAndTwoThreads) {

@@ -60,6 +60,16 @@ TEST(RegisterCli, PatternSimulateAndStudy) {
   r = test::run_cli(args.substr(0, args.size() - out.size()) + out2);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(nlohmann::json::parse(test::slurp(out2))["accuracy_rms_mm"], j["accuracy_rms_mm"]);
+  // The ICP step is recorded; Fig. 4-1's plain step reaches nearly the same accuracy with more
+  // passes per iteration.
+  EXPECT_EQ(j["parameters"]["icp_step"], "gauss-newton");
+  const std::string out3 = (f.dir / "r3.json").string();
+  r = test::run_cli(args.substr(0, args.size() - out.size()) + out3 + " --icp-step anderson");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto a = nlohmann::json::parse(test::slurp(out3));
+  EXPECT_EQ(a["parameters"]["icp_step"], "anderson");
+  EXPECT_NEAR(a["accuracy_rms_mm"].get<double>(), j["accuracy_rms_mm"].get<double>(), 0.01);
+  EXPECT_GT(a["mean_correspondence_passes"].get<double>(), j["mean_correspondence_passes"].get<double>());
 
   // A small study: two groups, CSV + JSON + SVG.
   const std::string config = (f.dir / "study.json").string();
@@ -118,6 +128,13 @@ TEST(RegisterCli, BadInputIsRefusedCleanly) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--roi-z"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1);
+
+  r = test::run_cli("register simulate --model " + f.model + " --landmarks " + f.landmarks + " --pattern " + line +
+                    " --icp-step newton --out " + out);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--icp-step"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("'newton'"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(out));
 }
 
 }  // namespace

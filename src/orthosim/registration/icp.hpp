@@ -3,6 +3,7 @@
 // pipelines/registration: a criteria struct in, a result struct out, no global state.
 // Correspondences are exact closest points on the model's triangles (spatial/point_mesh_query).
 #include <span>
+#include <string>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -11,17 +12,35 @@
 
 namespace orthosim::registration {
 
+/// How ICP moves from one pose to the next (step 3 of Fig. 4-1). All three stop at the same
+/// poses: those where the paired least-squares fit to the closest points is the current pose,
+/// i.e. the stationary points of the sum of squared point-to-surface distances.
+enum class IcpStep {
+  /// Fig. 4-1 exactly: the paired least-squares rigid fit of the points to their closest
+  /// points. Converges linearly: the points creep along the surface (a 3°/3 mm offset is not
+  /// recovered to 0.01° in 100 iterations).
+  point_to_point,
+  /// The point-to-point fit as a fixed-point map on the pose, Anderson-accelerated (Pavlov et
+  /// al. 2018, "AA-ICP"): the last `anderson_depth` steps are mixed.
+  anderson,
+  /// A Gauss–Newton step on the point-to-surface distances themselves: each point's residual
+  /// is measured along the distance's gradient (q − x)/|q − x|, the point-to-plane step of
+  /// Chen & Medioni (1992) with the exact closest point's direction as the normal. Far from
+  /// the surface it moves the points onto it in one step where the point-to-point fit creeps;
+  /// near the minimum it converges as fast as the residuals allow. Once the safeguard rejects
+  /// one of its steps (the surface curves strongly within the residuals) the registration
+  /// goes on with `anderson`. The default.
+  gauss_newton,
+};
+
 struct IcpCriteria {
   int max_iterations = 100;
   /// Stop when |RMS_k − RMS_{k−1}| falls below this (mm; §4.2: 1e-5).
   double rms_change_mm = 1e-5;
-  /// Anderson acceleration of the fixed-point iteration (Pavlov et al. 2018, "AA-ICP"), with
-  /// the safeguard that an accelerated pose whose RMS is worse than the last accepted one is
-  /// replaced by the plain ICP step. Plain point-to-point ICP creeps along the surface at a
-  /// linear rate (a 3°/3 mm offset is not recovered to 0.01° in 100 iterations); accelerated,
-  /// it reaches the same minimum in a fraction of the iterations. false = Fig. 4-1 exactly.
-  bool accelerate = true;
-  int anderson_depth = 5;  ///< previous steps mixed by the acceleration
+  /// Every step but point_to_point is safeguarded: a pose whose RMS is worse than the last
+  /// accepted one is replaced by the plain point-to-point step from that pose.
+  IcpStep step = IcpStep::gauss_newton;
+  int anderson_depth = 5;  ///< previous steps mixed by IcpStep::anderson
   /// Answer settled points from their remembered neighbourhood (spatial::NeighbourhoodCache,
   /// margin 0.25 mm); exact either way, a speed switch only. Off by default: on the test femur
   /// it measured no faster than the warm-started hierarchy search (1.59 vs 1.62 s CPU for 50
@@ -32,6 +51,11 @@ struct IcpCriteria {
   bool candidate_grid = true;
 };
 
+/// "point-to-point", "anderson", "gauss-newton" (as the CLI and study files spell them).
+const char* icp_step_name(IcpStep step);
+/// The step named `name`; throws InputError naming `source` for any other name.
+IcpStep parse_icp_step(const std::string& name, const std::string& source);
+
 struct IcpResult {
   /// model_from_points: maps the registration points onto the model.
   Eigen::Isometry3d transformation = Eigen::Isometry3d::Identity();
@@ -39,7 +63,7 @@ struct IcpResult {
   double rms = 0;
   int iterations = 0;
   /// Closest-point passes over all the points: one per iteration, plus one for each
-  /// accelerated pose the safeguard rejected (the cost of the registration: ≈ all its time).
+  /// guarded pose the safeguard rejected (the cost of the registration: ≈ all its time).
   int correspondence_passes = 0;
   bool converged = false;
 };
@@ -47,6 +71,9 @@ struct IcpResult {
 /// Reusable per-thread buffers so that repeated registrations do not allocate.
 struct IcpWorkspace {
   std::vector<Eigen::Vector3d> closest;
+  std::vector<Eigen::Vector3d> moved;  ///< the points at the pose of the last pass
+  /// The closest points behind the last Gauss–Newton step, kept for the safeguard's plain step.
+  std::vector<Eigen::Vector3d> step_closest;
   /// One neighbourhood per registration point; kept between calls, since the starts and the
   /// Monte-Carlo iterations revisit the same places (exactness does not depend on it).
   std::vector<spatial::NeighbourhoodCache> neighbourhoods;
@@ -54,9 +81,11 @@ struct IcpWorkspace {
 };
 
 /// Registers `points` (e.g. camera coordinates) onto `model`, starting from `initial`
-/// (model_from_points). Step 1–2: closest triangle and point per registration point; 3: paired
-/// least-squares rigid fit of the original points to those closest points; 4: transform and
-/// RMS; 5: repeat until the RMS change is below the criteria or the iteration limit.
+/// (model_from_points). Step 1–2: closest triangle and point per registration point; 3: the
+/// next pose (criteria.step: the paired least-squares rigid fit of the original points to
+/// those closest points, accelerated or not, or a Gauss–Newton step on their distances);
+/// 4: transform and RMS; 5: repeat until the RMS change is below the criteria or the
+/// iteration limit.
 /// The RMS of each iteration is measured at correspondence time: the distance from the current
 /// pose's points to their closest surface points.
 /// The points must be registrable (≥ 3, not collinear): check_registrable first.

@@ -103,9 +103,11 @@ void apply_parameters(const nlohmann::json& j, SimulationParameters& p, const st
     p.criteria.max_iterations = whole_number(j, "icp_max_iterations", 1, kMaxInt, source);
   }
   if (j.contains("icp_rms_change")) p.criteria.rms_change_mm = non_negative(j, "icp_rms_change", source);
-  if (j.contains("accelerate")) {
-    if (!j.at("accelerate").is_boolean()) throw InputError(source, "\"accelerate\" must be true or false");
-    p.criteria.accelerate = j.at("accelerate").get<bool>();
+  if (j.contains("icp_step")) {
+    if (!j.at("icp_step").is_string()) {
+      throw InputError(source, "\"icp_step\" must be \"gauss-newton\", \"anderson\" or \"point-to-point\"");
+    }
+    p.criteria.step = parse_icp_step(j.at("icp_step").get<std::string>(), source);
   }
 }
 
@@ -192,7 +194,7 @@ nlohmann::json parameters_to_json(const SimulationParameters& p) {
           {"seed", p.seed},
           {"icp_max_iterations", p.criteria.max_iterations},
           {"icp_rms_change_mm", p.criteria.rms_change_mm},
-          {"icp_accelerate", p.criteria.accelerate}};
+          {"icp_step", icp_step_name(p.criteria.step)}};
 }
 
 nlohmann::json summary_to_json(const SimulationSummary& s, bool trials) {

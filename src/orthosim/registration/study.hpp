@@ -45,7 +45,7 @@ StudyConfig parse_study_config_text(const std::string& text, const std::filesyst
 
 /// Applies the keys of `json` that name simulation parameters (point_variation, human,
 /// segmentation, tracking, init_trans, init_rot, delta, theta, mc, seed, icp_max_iterations,
-/// icp_rms_change, accelerate) to `parameters`.
+/// icp_rms_change, icp_step) to `parameters`.
 void apply_parameters(const nlohmann::json& json, SimulationParameters& parameters, const std::string& source);
 
 /// "a:b" → (a, b) with a < b; InputError naming `source`.
