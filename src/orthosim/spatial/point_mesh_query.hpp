@@ -55,8 +55,11 @@ struct NeighbourhoodCache {
 struct PointMeshQueryOptions {
   /// Triangles per leaf at most. A leaf's triangles are screened by their coins (cheap,
   /// contiguous), so big leaves (fewer node loads) pay: on the phantom femur's ROI 32 measured
-  /// ≈ 15% faster per registration study than 4, 16 and 64 within noise of 32.
-  int leaf_size = 32;
+  /// ≈ 15% faster per registration study than 4 (2026-12-14). Since ICP takes Gauss–Newton
+  /// steps, the hierarchy mostly answers the far first pass of the perturbed starts, and 16
+  /// makes that search take 10% fewer trips beyond L2 than 32 (cachegrind, 1 MB L2, three
+  /// one-thread studies: 5.10 M against 5.71 M; 8: more instructions and misses than 16).
+  int leaf_size = 16;
   /// Candidate grid (closest_point_near): cell edge in mm; 0 = the triangles' mean edge length.
   /// The cell grows if the grid over the bounding box would exceed `grid_max_cells`.
   double grid_cell_mm = 0;
