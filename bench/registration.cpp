@@ -54,7 +54,7 @@ Setup& setup() {
     Setup s;
 #ifdef ORTHOSIM_HAVE_PHANTOM
     phantom::HipPhantomParameters p;  // 65k-facet femur by default
-    const phantom::HipPhantom ph = phantom::make_hip_phantom(p);
+    const phantom::HipPhantom ph = phantom::make_hip_phantom(p, phantom::PhantomBones::kFemurOnly);
     s.mesh = ph.femur;
     s.femur.head_centre = ph.truth.head_centre_mm;
     s.femur.head_radius = ph.truth.head_radius_mm;

@@ -57,7 +57,7 @@ Model load_model(const std::string& spec, const std::optional<fs::path>& landmar
         throw InputError(spec, "facet count is not a number");
       }
     }
-    const phantom::HipPhantom ph = phantom::make_hip_phantom(p);
+    const phantom::HipPhantom ph = phantom::make_hip_phantom(p, phantom::PhantomBones::kFemurOnly);
     m.mesh = ph.femur;
     ProximalFemur f;
     f.head_centre = ph.truth.head_centre_mm;

@@ -240,6 +240,30 @@ TEST(HipPhantom, SameParametersSameMeshesForAnyThreadCount) {
   EXPECT_EQ(one.truth.alpha_max_deg, two.truth.alpha_max_deg);
 }
 
+TEST(HipPhantom, TheFemurAloneIsTheSameFemurBitForBit) {
+  // Registration studies build only the femur; it must be the femur of the whole phantom.
+  for (HipSide side : {HipSide::kLeft, HipSide::kRight}) {
+    const auto& both = cached(HipVariant::kCam, side);
+    const phantom::HipPhantom alone = phantom::make_hip_phantom(params(HipVariant::kCam, side), phantom::PhantomBones::kFemurOnly);
+    EXPECT_EQ(alone.femur.vertices, both.femur.vertices);
+    EXPECT_EQ(alone.femur.triangles, both.femur.triangles);
+    EXPECT_EQ(alone.femur_regions, both.femur_regions);
+    EXPECT_EQ(alone.truth.head_centre_mm, both.truth.head_centre_mm);
+    EXPECT_EQ(alone.truth.head_radius_mm, both.truth.head_radius_mm);
+    EXPECT_EQ(alone.truth.neck_axis, both.truth.neck_axis);
+    EXPECT_EQ(alone.truth.alpha_max_deg, both.truth.alpha_max_deg);
+    EXPECT_EQ(alone.truth.cam_top_deg, both.truth.cam_top_deg);
+    EXPECT_EQ(alone.landmarks.at("FHC"), both.landmarks.at("FHC"));
+    EXPECT_EQ(alone.landmarks.at("FE_LAT"), both.landmarks.at("FE_LAT"));
+    EXPECT_EQ(alone.femur_field(Vector3d(3, -2, 1)), both.femur_field(Vector3d(3, -2, 1)));
+    EXPECT_EQ(alone.pelvis.triangle_count(), 0u);
+    EXPECT_TRUE(alone.pelvis_regions.empty());
+    EXPECT_FALSE(alone.pelvis_field);
+    EXPECT_EQ(alone.truth.ce_angle_deg, 0.0);
+    EXPECT_EQ(alone.truth.rim_coverage_deg, 0.0);
+  }
+}
+
 TEST(HipPhantom, RegionsNameTheStructures) {
   const auto& ph = cached(HipVariant::kCam);
   std::vector<std::size_t> pelvis(phantom::pelvis_region_names().size()), femur(phantom::femur_region_names().size());

@@ -578,16 +578,16 @@ HipPhantomParameters low_resolution(HipPhantomParameters p, std::size_t facets) 
   return p;
 }
 
-HipPhantom make_hip_phantom(const HipPhantomParameters& prm) {
+HipPhantom make_hip_phantom(const HipPhantomParameters& prm, PhantomBones bones) {
   prm.validate();
   HipPhantom ph;
   ph.parameters = prm;
   HipPhantomTruth& truth = ph.truth;
+  const bool with_pelvis = bones == PhantomBones::kBoth;
 
   // ---- pelvis: calibrate the rim coverage on the implicit shape so that the CE angle is the
   // requested one, first the healthy rim, then the pincer over-coverage.
   PelvisModel pelvis = make_pelvis(prm);
-  const double ce_healthy = prm.has_pincer() ? 30.0 : prm.effective_ce_deg();
   auto bisect = [](auto&& measure, double lo, double hi, double target,
                    std::vector<CalibrationStep>& log) {
     for (int i = 0; i < 18; ++i) {
@@ -598,34 +598,37 @@ HipPhantom make_hip_phantom(const HipPhantomParameters& prm) {
     }
     return 0.5 * (lo + hi);
   };
-  pelvis.gamma0 = bisect(
-      [&](double g) {
-        pelvis.gamma0 = g;
-        return implicit_ce(pelvis);
-      },
-      55.0, 110.0, ce_healthy, truth.rim_calibration);
-  if (prm.has_pincer()) {
-    pelvis.pincer_extra = bisect(
-        [&](double x) {
-          pelvis.pincer_extra = x;
+  if (with_pelvis) {
+    const double ce_healthy = prm.has_pincer() ? 30.0 : prm.effective_ce_deg();
+    pelvis.gamma0 = bisect(
+        [&](double g) {
+          pelvis.gamma0 = g;
           return implicit_ce(pelvis);
         },
-        0.0, 45.0, prm.effective_ce_deg(), truth.rim_calibration);
-  }
-  const mesh::Box3 pbox = pelvis_box();
-  auto pelvis_f = [&](const Vector3d& p) { return pelvis.eval(p); };
-  truth.pelvis_voxel_mm = choose_voxel(pelvis_f, pbox, prm.pelvis_facets, 1.5);
-  ph.pelvis = mesh_implicit(pelvis_f, pbox, truth.pelvis_voxel_mm, 1.5);
-  truth.ce_angle_deg = measure_ce_angle(ph.pelvis, Vector3d::Zero(), Vector3d::UnitZ(), Vector3d::UnitX(), pelvis.Ra);
-  double& rim_parameter = prm.has_pincer() ? pelvis.pincer_extra : pelvis.gamma0;
-  truth.rim_calibration.push_back({"mesh", rim_parameter, truth.ce_angle_deg});
-  // The mesh measurement is the one users repeat: correct on it (dCE/dcoverage ≈ 1).
-  for (int i = 0; i < 2 && std::abs(truth.ce_angle_deg - prm.effective_ce_deg()) > 0.5; ++i) {
-    rim_parameter += prm.effective_ce_deg() - truth.ce_angle_deg;
+        55.0, 110.0, ce_healthy, truth.rim_calibration);
+    if (prm.has_pincer()) {
+      pelvis.pincer_extra = bisect(
+          [&](double x) {
+            pelvis.pincer_extra = x;
+            return implicit_ce(pelvis);
+          },
+          0.0, 45.0, prm.effective_ce_deg(), truth.rim_calibration);
+    }
+    const mesh::Box3 pbox = pelvis_box();
+    auto pelvis_f = [&](const Vector3d& p) { return pelvis.eval(p); };
+    truth.pelvis_voxel_mm = choose_voxel(pelvis_f, pbox, prm.pelvis_facets, 1.5);
     ph.pelvis = mesh_implicit(pelvis_f, pbox, truth.pelvis_voxel_mm, 1.5);
-    truth.ce_angle_deg = measure_ce_angle(ph.pelvis, Vector3d::Zero(), Vector3d::UnitZ(),
-                                          Vector3d::UnitX(), pelvis.Ra);
+    truth.ce_angle_deg = measure_ce_angle(ph.pelvis, Vector3d::Zero(), Vector3d::UnitZ(), Vector3d::UnitX(), pelvis.Ra);
+    double& rim_parameter = prm.has_pincer() ? pelvis.pincer_extra : pelvis.gamma0;
     truth.rim_calibration.push_back({"mesh", rim_parameter, truth.ce_angle_deg});
+    // The mesh measurement is the one users repeat: correct on it (dCE/dcoverage ≈ 1).
+    for (int i = 0; i < 2 && std::abs(truth.ce_angle_deg - prm.effective_ce_deg()) > 0.5; ++i) {
+      rim_parameter += prm.effective_ce_deg() - truth.ce_angle_deg;
+      ph.pelvis = mesh_implicit(pelvis_f, pbox, truth.pelvis_voxel_mm, 1.5);
+      truth.ce_angle_deg = measure_ce_angle(ph.pelvis, Vector3d::Zero(), Vector3d::UnitZ(),
+                                            Vector3d::UnitX(), pelvis.Ra);
+      truth.rim_calibration.push_back({"mesh", rim_parameter, truth.ce_angle_deg});
+    }
   }
 
   // ---- femur: calibrate the cam lesion's top angle on the implicit shape, then check on the
@@ -687,8 +690,8 @@ HipPhantom make_hip_phantom(const HipPhantomParameters& prm) {
   truth.acetabulum_radius_mm = pelvis.Ra;
   truth.neck_axis = femur.d;
   truth.acetabular_axis = pelvis.a;
-  truth.rim_coverage_deg = pelvis.gamma0;
-  truth.pincer_extra_coverage_deg = pelvis.pincer_extra;
+  truth.rim_coverage_deg = with_pelvis ? pelvis.gamma0 : 0.0;
+  truth.pincer_extra_coverage_deg = with_pelvis ? pelvis.pincer_extra : 0.0;
 
   ph.pelvis_regions = label(ph.pelvis, pelvis);
   ph.femur_regions = label(ph.femur, femur);
@@ -721,9 +724,11 @@ HipPhantom make_hip_phantom(const HipPhantomParameters& prm) {
   }
   ph.landmarks.set_source("phantom landmarks");
   const double mirror_sign = prm.side == HipSide::kRight ? -1.0 : 1.0;
-  ph.pelvis_field = [pelvis, mirror_sign](const Vector3d& p) {
-    return pelvis.eval(Vector3d(mirror_sign * p.x(), p.y(), p.z()));
-  };
+  if (with_pelvis) {
+    ph.pelvis_field = [pelvis, mirror_sign](const Vector3d& p) {
+      return pelvis.eval(Vector3d(mirror_sign * p.x(), p.y(), p.z()));
+    };
+  }
   ph.femur_field = [femur, mirror_sign](const Vector3d& p) {
     return femur.eval(Vector3d(mirror_sign * p.x(), p.y(), p.z()));
   };

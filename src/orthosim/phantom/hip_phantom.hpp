@@ -151,9 +151,18 @@ struct HipPhantom {
 const std::vector<std::string>& pelvis_region_names();
 const std::vector<std::string>& femur_region_names();
 
+/// Which bones make_hip_phantom builds.
+enum class PhantomBones {
+  kBoth,
+  /// The femur alone (registration studies need nothing else): the same femur, regions,
+  /// landmarks and femoral truth, bit for bit, in about half the time. The pelvis mesh, its
+  /// regions and field are empty, and its calibrated truth (CE angle, rim coverage) is 0.
+  kFemurOnly,
+};
+
 /// Builds the phantom (validates the parameters first). Deterministic: the same parameters give
 /// the same meshes, bit for bit, for any thread count.
-HipPhantom make_hip_phantom(const HipPhantomParameters& parameters);
+HipPhantom make_hip_phantom(const HipPhantomParameters& parameters, PhantomBones bones = PhantomBones::kBoth);
 
 /// Lateral centre-edge angle (Wiberg) measured on a pelvis mesh: in the coronal plane through
 /// the hip centre (spanned by `superior` and `lateral`), the largest angle from superior towards
