@@ -92,6 +92,9 @@ TEST(HostileStudy, WrongTypes) {
   doc["defaults"]["icp_step"] = "newton";
   expect_error(study_error(doc), "unknown ICP step 'newton'");
   doc = study_doc();
+  doc["defaults"]["accelerate"] = false;
+  expect_error(study_error(doc), "\"accelerate\" was replaced by \"icp_step\"");
+  doc = study_doc();
   doc["model"] = 1;
   expect_error(study_error(doc), "\"model\" must be a path");
   expect_error(study_error(std::string("[]")), "study config must be a JSON object");

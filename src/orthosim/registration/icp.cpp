@@ -98,8 +98,6 @@ IcpStep parse_icp_step(const std::string& name, const std::string& source) {
   throw InputError(source, "unknown ICP step '" + name + "' (expected point-to-point, anderson or gauss-newton)");
 }
 
-
-
 IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vector3d> points,
               const Eigen::Isometry3d& initial, const IcpCriteria& criteria, IcpWorkspace& ws) {
   const std::size_t n = points.size();
@@ -177,11 +175,13 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
     guarded = false;
     plain_pending = false;
     if (step == IcpStep::gauss_newton) {
-      if (const std::optional<Eigen::Isometry3d> step = gauss_newton_step(ws.moved, ws.closest)) {
+      if (const std::optional<Eigen::Isometry3d> increment = gauss_newton_step(ws.moved, ws.closest)) {
+        // Keep these closest points for the safeguard's plain step; the next pass refills
+        // the other buffer.
         std::swap(ws.closest, ws.step_closest);
         guarded = true;
         plain_pending = true;
-        u = parameters_of(*step * pose, c);
+        u = parameters_of(*increment * pose, c);
         pose = transform_of(u, c);
         continue;
       }

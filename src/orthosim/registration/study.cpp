@@ -103,6 +103,11 @@ void apply_parameters(const nlohmann::json& j, SimulationParameters& p, const st
     p.criteria.max_iterations = whole_number(j, "icp_max_iterations", 1, kMaxInt, source);
   }
   if (j.contains("icp_rms_change")) p.criteria.rms_change_mm = non_negative(j, "icp_rms_change", source);
+  // Refused rather than ignored: an old file's "accelerate": false would otherwise run
+  // Gauss–Newton steps without a word.
+  if (j.contains("accelerate")) {
+    throw InputError(source, "\"accelerate\" was replaced by \"icp_step\" (\"point-to-point\" for false)");
+  }
   if (j.contains("icp_step")) {
     if (!j.at("icp_step").is_string()) {
       throw InputError(source, "\"icp_step\" must be \"gauss-newton\", \"anderson\" or \"point-to-point\"");
