@@ -60,8 +60,8 @@ TEST(RegisterCli, PatternSimulateAndStudy) {
   r = test::run_cli(args.substr(0, args.size() - out.size()) + out2);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(nlohmann::json::parse(test::slurp(out2))["accuracy_rms_mm"], j["accuracy_rms_mm"]);
-  // The ICP step is recorded; Fig. 4-1's plain step reaches nearly the same accuracy with more
-  // passes per iteration.
+  // The ICP step is recorded; the Anderson-accelerated fit reaches nearly the same accuracy with
+  // more closest-point passes.
   EXPECT_EQ(j["parameters"]["icp_step"], "gauss-newton");
   const std::string out3 = (f.dir / "r3.json").string();
   r = test::run_cli(args.substr(0, args.size() - out.size()) + out3 + " --icp-step anderson");

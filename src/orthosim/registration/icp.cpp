@@ -186,7 +186,7 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
         continue;
       }
     }
-    // Steps 3–4: least squares between the registration points and their closest points.
+    // Steps 3–4: the plain fit, then Anderson's extrapolation from it (IcpStep::anderson).
     const Vector6d g = plain_step(ws.closest);
     last_plain = g;
     Vector6d next = g;
