@@ -2,7 +2,8 @@
 // linear scan over every triangle — for points near the surface (inside the grid's band, the
 // ICP case), inside, outside and far away (the hierarchy fallback), for several cell sizes and
 // bands, on a region of interest, on a flat surface full of exact ties, on cell boundaries, and
-// when many threads trigger the lazy build at once.
+// when many threads trigger the lazy build at once; and every path (hierarchy, grid before and
+// after a cell's list is built, neighbourhood cache) gives the same bits, ties included.
 #include <gtest/gtest.h>
 
 #include <tbb/parallel_for.h>
@@ -60,6 +61,7 @@ TEST(CandidateGrid, EqualsLinearScanNearAndFar) {
       PointMeshQueryOptions o;
       o.grid_cell_mm = cell;
       o.grid_band_mm = band;
+      o.grid_list_on_visit = 1;  // every visited cell in the band gets its list
       const PointMeshQuery q(m, {}, o);
       EXPECT_EQ(q.grid_stats().listed_cells, 0u);  // lists are built on demand
       auto rng = orthosim::make_stream_rng(11, static_cast<std::uint64_t>(10 * cell + band));
@@ -239,6 +241,86 @@ TEST(CandidateGrid, AnswersDoNotDependOnTheOrderOfQueries) {
     EXPECT_EQ(a[i].triangle, b[i].triangle) << i;
     EXPECT_EQ(a[i].point, b[i].point) << i;
   }
+}
+
+TEST(CandidateGrid, EveryPathGivesTheSameBits) {
+  // Ties are broken the same way everywhere (the lower slot among equal computed distances),
+  // so the hierarchy with or without a hint, the neighbourhood cache and the grid — before a
+  // cell's list exists and after — return the same triangle, point, distance and feature to
+  // the last bit. That is what lets a cell's first queries go through the hierarchy while
+  // another thread's query may be the one that builds the list. On a plane (exact ties above
+  // every shared edge and vertex) and on a creased, curved height field.
+  const orthosim::mesh::TriangleMesh meshes[2] = {
+      orthosim::test::make_height_field([](double, double) { return 0.0; }, -8, 8, -8, 8, 16),
+      orthosim::test::make_height_field([](double x, double y) { return 0.1 * std::round(x) + 0.05 * y * y; }, -8, 8,
+                                        -8, 8, 16)};
+  for (int k = 0; k < 2; ++k) {
+    const auto& m = meshes[k];
+    PointMeshQueryOptions eager, lazy;
+    eager.grid_list_on_visit = 1;
+    lazy.grid_list_on_visit = 3;
+    const PointMeshQuery hierarchy(m), grid_eager(m, {}, eager), grid_lazy(m, {}, lazy);
+    orthosim::spatial::NeighbourhoodCache cache;
+    auto rng = orthosim::make_stream_rng(21, static_cast<std::uint64_t>(k));
+    const auto n = static_cast<std::int32_t>(m.triangle_count());
+    int ties = 0;
+    for (int i = 0; i < 1500; ++i) {
+      Vector3d p(-7 + 14.0 * orthosim::uniform01(rng), -7 + 14.0 * orthosim::uniform01(rng), 0.0);
+      if (i % 3 == 0) p.x() = std::round(p.x());  // above shared edges (and the creases)
+      if (i % 6 == 0) p.y() = std::round(p.y());  // above shared vertices
+      p.z() = (k == 0 ? 0.0 : 0.1 * std::round(p.x()) + 0.05 * p.y() * p.y()) +
+              (i % 2 ? 0.3 : 1.5) * orthosim::standard_normal(rng);
+      const MeshPointResult reference = hierarchy.closest_point(p);
+      expect_exact(m, reference, p);
+      // How many triangles are exactly as close (to count the ties this test exercises).
+      int equal = 0;
+      for (std::size_t t = 0; t < m.triangle_count(); ++t) {
+        equal += orthosim::geometry::closest_point_on_triangle(p, m.corner(t, 0), m.corner(t, 1), m.corner(t, 2))
+                         .squared_distance == reference.squared_distance;
+      }
+      ties += equal > 1;
+      const std::int32_t far_hint = static_cast<std::int32_t>(orthosim::uniform01(rng) * n) % n;
+      std::vector<MeshPointResult> answers;
+      // The lazy grid answers a cell's first two visits through the hierarchy and later ones
+      // through its list: the four hints visit each point's cell four times.
+      for (std::int32_t hint : {std::int32_t{-1}, reference.triangle, far_hint, (reference.triangle + 1) % n}) {
+        answers.push_back(hierarchy.closest_point(p, hint));
+        answers.push_back(grid_lazy.closest_point_near(p, hint));
+        answers.push_back(grid_eager.closest_point_near(p, hint));
+      }
+      answers.push_back(hierarchy.closest_point(p, cache, 0.5));
+      for (const MeshPointResult& a : answers) {
+        EXPECT_EQ(a.triangle, reference.triangle) << k << " " << i;
+        EXPECT_EQ(a.point, reference.point) << k << " " << i;
+        EXPECT_EQ(a.squared_distance, reference.squared_distance) << k << " " << i;
+        EXPECT_EQ(a.feature, reference.feature) << k << " " << i;
+      }
+    }
+    EXPECT_GT(ties, k == 0 ? 300 : 20);  // the rule is exercised, not assumed
+    EXPECT_GT(grid_lazy.grid_stats().listed_cells, 0u);
+  }
+}
+
+TEST(CandidateGrid, ListsAreBuiltOnTheNthVisit) {
+  const auto m = orthosim::test::make_bumpy_sphere(25.0, 40, 24);
+  for (int n : {1, 2, 3, 5}) {
+    PointMeshQueryOptions o;
+    o.grid_list_on_visit = n;
+    const PointMeshQuery q(m, {}, o);
+    const PointMeshQuery plain(m);
+    const Vector3d p = plain.closest_point(Vector3d(3, 4, 30)).point + Vector3d(0.1, -0.2, 0.3);
+    for (int visit = 1; visit <= 6; ++visit) {
+      expect_exact(m, q.closest_point_near(p), p);
+      EXPECT_EQ(q.grid_stats().listed_cells, visit >= n ? 1u : 0u) << "n " << n << " visit " << visit;
+    }
+  }
+  // 0 and negative values mean the first visit.
+  PointMeshQueryOptions o;
+  o.grid_list_on_visit = 0;
+  const PointMeshQuery q(m, {}, o);
+  const Vector3d p = PointMeshQuery(m).closest_point(Vector3d(0, 0, 30)).point;
+  (void)q.closest_point_near(p);
+  EXPECT_EQ(q.grid_stats().listed_cells, 1u);
 }
 
 TEST(CandidateGrid, ConcurrentFirstUseAndCopies) {

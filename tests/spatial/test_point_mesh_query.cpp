@@ -121,7 +121,11 @@ TEST(PointMeshQuery, HintsDoNotChangeTheAnswer) {
     const MeshPointResult plain = q.closest_point(p);
     for (std::int32_t hint : {-1, 0, plain.triangle, static_cast<std::int32_t>(i % m.triangle_count()), 1 << 30}) {
       const MeshPointResult h = q.closest_point(p, hint);
-      EXPECT_DOUBLE_EQ(h.squared_distance, plain.squared_distance);
+      // The same triangle and bits, not just the same distance: ties go to the lower slot
+      // whatever the search order.
+      EXPECT_EQ(h.squared_distance, plain.squared_distance);
+      EXPECT_EQ(h.triangle, plain.triangle);
+      EXPECT_EQ(h.point, plain.point);
     }
   }
 }

@@ -93,10 +93,9 @@ RegistrationTrial simulate_trial(const spatial::PointMeshQuery& surface,
                                  const SimulationParameters& parameters, std::uint64_t iteration,
                                  IcpWorkspace& workspace) {
   std::mt19937_64 rng = make_stream_rng(parameters.seed, iteration);
-  // The neighbourhood caches give exact answers whatever their state, but among triangles
-  // equally close (a shared edge) the one found first wins, to the last bit; starting every
-  // iteration from empty caches keeps the results independent of which iterations a thread ran
-  // before.
+  // The closest-point answers do not depend on the caches' state, to the last bit (ties go to
+  // the lower slot on every path); starting every iteration from empty caches also keeps its
+  // work (not only its numbers) independent of which iterations a thread ran before.
   for (auto& c : workspace.neighbourhoods) c = spatial::NeighbourhoodCache{};
   // b) Point digitisation. The gold standard is the identity, so the digitised points are
   // "camera" points that the identity maps onto the model.

@@ -2,10 +2,10 @@
 
 #include <algorithm>
 #include <atomic>
-#include <thread>
 #include <cmath>
 #include <mutex>
 #include <numeric>
+#include <optional>
 #include <string>
 #include <utility>
 
@@ -16,6 +16,14 @@
 namespace orthosim::spatial {
 
 namespace {
+// Which of two triangles answers a query: the smaller computed squared distance, and among
+// equal ones the lower slot. Every path (hierarchy, candidate grid, neighbourhood cache) picks
+// by this rule from a candidate set that holds every triangle that could win, so all of them
+// give the same triangle and the same bits, whatever the hint, the cache or the search order.
+inline bool closer(double d2, std::int32_t slot, double best_d2, std::int32_t best_slot) {
+  return d2 < best_d2 || (d2 == best_d2 && slot < best_slot);
+}
+
 // Squared distance from p to the box [lo, hi] (0 inside).
 inline double box_distance2(const double* lo, const double* hi, const Eigen::Vector3d& p) {
   double d2 = 0;
@@ -50,12 +58,14 @@ struct PointMeshQuery::Grid {
   struct Cell {
     std::atomic<const Entry*> entries{nullptr};  ///< nullptr: not built; else a tag or the list
     std::uint32_t count = 0;                      ///< written before `entries` is published
+    std::atomic<std::uint32_t> visits{0};         ///< near queries before the list was built
   };
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   double cell = 1, inv_cell = 1;
   double half_diagonal = 0;  ///< |x − centre| ≤ this inside a cell
   double band = 0;
   double slack = 0;  ///< absorbs rounding in the pruning tests (mm)
+  std::uint32_t list_on_visit = 1;  ///< a cell's list is built on its n-th near query
   std::int64_t n[3] = {0, 0, 0};
   std::unique_ptr<Cell[]> cells;
   mutable std::atomic<std::size_t> listed{0}, entries{0};
@@ -314,7 +324,7 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, Neighbou
     for (const std::int32_t slot : cache.slots) {
       const Corners& c = corners_[static_cast<std::size_t>(slot)];
       const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
-      if (r.squared_distance < best.squared_distance) {
+      if (closer(r.squared_distance, slot, best.squared_distance, best_slot)) {
         best.point = r.point;
         best.squared_distance = r.squared_distance;
         best.feature = r.feature;
@@ -391,6 +401,7 @@ std::unique_ptr<PointMeshQuery::Grid> PointMeshQuery::build_grid() const {
   g->inv_cell = 1.0 / cell;
   g->half_diagonal = 0.5 * std::sqrt(3.0) * cell;
   g->band = band;
+  g->list_on_visit = static_cast<std::uint32_t>(std::max(1, options_.grid_list_on_visit));
   const double scale = std::max(lo.cwiseAbs().maxCoeff(), hi.cwiseAbs().maxCoeff()) + size;
   g->slack = 1e-9 * (1.0 + scale);
   g->cells = std::make_unique<Grid::Cell[]>(static_cast<std::size_t>(g->n[0] * g->n[1] * g->n[2]));
@@ -488,22 +499,27 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
   if (list == nullptr) {
     // A point this far from the surface puts the centre beyond the band (d_c ≥ d(p) − h): the
     // cell is outside without a search of its own, and the point's answer is the hierarchy's.
-    // When the hint's distance already shows the point near, that search would be wasted: the
-    // cell is built (and found outside or not from its centre alone, which is the same verdict).
+    // When the hint's distance already shows the point near, that search would be wasted.
     const double near = g.band + g.half_diagonal + g.slack;
     bool maybe_far = true;
     if (contains_triangle(hint)) {
       const Corners& t = corners_[static_cast<std::size_t>(slot_of_triangle_[static_cast<std::size_t>(hint)])];
       maybe_far = geometry::closest_point_on_triangle(p, t.a, t.b, t.c).squared_distance > near * near;
     }
+    std::optional<MeshPointResult> direct;
     if (maybe_far) {
-      const MeshPointResult direct = closest_point(p, hint);
-      if (std::sqrt(direct.squared_distance) > near) {
+      direct = closest_point(p, hint);
+      if (std::sqrt(direct->squared_distance) > near) {
         const Grid::Entry* expected = nullptr;
         cell.entries.compare_exchange_strong(expected, Grid::outside(), std::memory_order_acq_rel);
-        return direct;
+        return *direct;
       }
     }
+    // The list is built on the cell's n-th query (PointMeshQueryOptions::grid_list_on_visit);
+    // the earlier ones are answered by the hierarchy, which gives the same bits (see closer()),
+    // so it does not matter which thread's query was the n-th.
+    const std::uint32_t visit = cell.visits.fetch_add(1, std::memory_order_relaxed) + 1;
+    if (visit < g.list_on_visit) return direct ? *direct : closest_point(p, hint);
     const Grid::Entry* expected = nullptr;
     if (cell.entries.compare_exchange_strong(expected, Grid::building(), std::memory_order_acq_rel)) {
       std::uint32_t count = 0;
@@ -517,19 +533,15 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
     } else {
       list = expected;
     }
+    if (direct) return *direct;
   }
-  // Another thread is building this cell: wait for it (a few µs), so that the answer is the
-  // grid's whichever thread got here first.
-  while (list == Grid::building()) {
-    std::this_thread::yield();
-    list = cell.entries.load(std::memory_order_acquire);
-  }
-  if (list == Grid::outside()) return closest_point(p, hint);
+  // Another thread is building this cell: the hierarchy answers meanwhile (the same bits).
+  if (list == Grid::building() || list == Grid::outside()) return closest_point(p, hint);
   return scan_cell(p, centre, list, cell.count, g.slack, hint);
 }
 
-// The answer is the first entry, in list order, at the least computed distance — as if every
-// entry were tested with a strict "closer than the best so far". Two bounds skip entries that
+// The answer is the entry of the lowest slot among those at the least computed distance (the
+// rule of closer(), as in the hierarchy), as if every entry were tested. Two bounds skip entries that
 // cannot be that one: the hint's distance u (an upper bound on the least; typically the
 // previous ICP iteration's triangle, still the closest or nearly so) and the best so far b.
 // An entry whose lower bound exceeds min(u, b) is strictly farther than the least: skipping it
@@ -544,7 +556,7 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
   // The hint's exact answer, reused when its entry comes up in the list (the same call on the
   // same corners: the same bits), so that it costs one triangle test, not two.
   std::int32_t hint_slot = -1;
-  geometry::ClosestPointResult hint_result;
+  geometry::ClosestPointResult hint_result{Eigen::Vector3d::Zero(), 0.0, geometry::TriangleFeature::F, Eigen::Vector3d::Zero()};
   if (contains_triangle(hint)) {
     hint_slot = slot_of_triangle_[static_cast<std::size_t>(hint)];
     const Corners& t = corners_[static_cast<std::size_t>(hint_slot)];
@@ -573,7 +585,7 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
       const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
       r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
     }
-    if (r.squared_distance < best.squared_distance) {
+    if (closer(r.squared_distance, entry.slot, best.squared_distance, best_slot)) {
       best.point = r.point;
       best.squared_distance = r.squared_distance;
       best.feature = r.feature;
@@ -621,7 +633,9 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
   stack[top++] = {0, box_distance2(nodes_[0].lo, nodes_[0].hi, p)};
   while (top > 0) {
     const Entry e = stack[--top];
-    if (e.d2 >= best.squared_distance) continue;
+    // Strictly: a node at exactly the best distance may hold an equally close triangle of a
+    // lower slot, which wins the tie.
+    if (e.d2 > best.squared_distance) continue;
     if (farther_than(node_bounds_[static_cast<std::size_t>(e.node)], p, best_d, best.squared_distance)) continue;
     const Node& node = nodes_[static_cast<std::size_t>(e.node)];
     if (node.count > 0) {
@@ -630,7 +644,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
         if (farther_than(bounds_[static_cast<std::size_t>(s)], p, best_d, best.squared_distance)) continue;
         const Corners& c = corners_[static_cast<std::size_t>(s)];
         const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
-        if (r.squared_distance < best.squared_distance) {
+        if (closer(r.squared_distance, s, best.squared_distance, best_slot)) {
           best.point = r.point;
           best.squared_distance = r.squared_distance;
           best.feature = r.feature;
@@ -647,11 +661,11 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
     const double dr = box_distance2(rn.lo, rn.hi, p);
     // Nearer child on top of the stack: it is searched first and tightens the bound.
     if (dl <= dr) {
-      if (dr < best.squared_distance) stack[top++] = {r, dr};
-      if (dl < best.squared_distance) stack[top++] = {l, dl};
+      if (dr <= best.squared_distance) stack[top++] = {r, dr};
+      if (dl <= best.squared_distance) stack[top++] = {l, dl};
     } else {
-      if (dl < best.squared_distance) stack[top++] = {l, dl};
-      if (dr < best.squared_distance) stack[top++] = {r, dr};
+      if (dl <= best.squared_distance) stack[top++] = {l, dl};
+      if (dr <= best.squared_distance) stack[top++] = {r, dr};
     }
   }
   if (best_slot >= 0) best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];

@@ -14,9 +14,14 @@
 // triangle that can be closest to some point of the cell, sorted by distance from the cell's
 // centre. A query tests the list in order and stops as soon as the triangle inequality rules
 // out the rest — a handful of exact triangle tests instead of a descent from the root. A
-// cell's list is built the first time a query lands in it (a study revisits the same few
-// thousand cells ~10^5 times) and depends only on the cell. Same answers as the hierarchy (up
-// to ties between equally close triangles).
+// cell's list is built on the third query that lands in it (a study revisits a few thousand
+// cells ~10^5 times, but a third of the cells it visits only once) and depends only on the cell.
+//
+// Every path gives the same bits: among triangles at the same computed distance the one of the
+// lowest slot (leaf order) wins, in the hierarchy, the grid's lists and the neighbourhood cache
+// alike, and each path considers every triangle that could win. So the answer (triangle,
+// point, distance, feature) does not depend on the hint, on the path, on which query built a
+// cell, or on the thread count.
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -72,6 +77,11 @@ struct PointMeshQueryOptions {
   /// already built) 0–20% faster but the first study 30–115% slower.
   double grid_band_mm = 1.5;
   std::size_t grid_max_cells = std::size_t{1} << 21;  ///< 16 bytes each
+  /// A cell's list is built on the n-th near query that lands in it; the earlier ones go
+  /// through the hierarchy (the same answers, bit for bit). A list costs about as much as 15
+  /// hierarchy queries, and in one study a third of the visited cells are visited once and a
+  /// sixth twice. 1 builds every visited cell.
+  int grid_list_on_visit = 3;
 };
 
 /// What the candidate grid holds so far (for benchmarks and tests).
@@ -96,19 +106,18 @@ class PointMeshQuery {
   /// The same, warm-started from a triangle that is probably close (e.g. the previous ICP
   /// iteration's answer): its distance is the first bound, so far branches are pruned at once.
   /// A `hint` of −1 or a triangle not in the hierarchy is ignored. The answer does not depend
-  /// on the hint (up to ties between equally close triangles).
+  /// on the hint, to the last bit (ties go to the lower slot).
   MeshPointResult closest_point(const Eigen::Vector3d& p, std::int32_t hint) const;
 
   /// The same answer as closest_point(p), through `cache` (see NeighbourhoodCache). `margin`
   /// is how far beyond the current distance a rebuilt neighbourhood reaches (mm).
   MeshPointResult closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache, double margin = 1.0) const;
 
-  /// The same answer as closest_point(p, hint) (up to ties between equally close triangles),
-  /// through the candidate grid when `p` lies in a listed cell, else through the hierarchy.
-  /// The grid's frame is made on the first call and each cell's list on the first query in it
+  /// The same answer as closest_point(p, hint), to the last bit, through the candidate grid
+  /// when `p` lies in a listed cell, else through the hierarchy. The grid's frame is made on
+  /// the first call and each cell's list on its `grid_list_on_visit`-th near query
   /// (thread-safe; shared by copies of this object). In a listed cell `hint` only bounds the
-  /// search (its distance prunes the list) and never changes the answer, not even among ties;
-  /// the fallback is warm-started from it.
+  /// search (its distance prunes the list); the hierarchy is warm-started from it.
   MeshPointResult closest_point_near(const Eigen::Vector3d& p, std::int32_t hint = -1) const;
 
   /// Makes the candidate grid's frame (bounds, cell size, empty cells) if not made yet.
