@@ -1,8 +1,9 @@
 // Registration benchmarks (issue 8): closest-point queries, one ICP, one study of 100 Monte-Carlo
-// iterations × 9 starts with 40 points on the femur — ours (exact closest points on triangles,
-// TBB over iterations) against Open3D 0.16 point-to-point ICP on the same digitised points and
-// the same starts (KD-tree on the femur's vertices built once, one thread: make bench sets
-// OMP_NUM_THREADS=1) — and the whole examples/chapter4.json grid.
+// iterations × 9 starts with 40 points on the femur — ours (exact closest points on triangles)
+// against Open3D 0.16 point-to-point ICP on the same digitised points and the same starts
+// (KD-tree on the femur's vertices built once), both with the iterations on the TBB threads,
+// on one thread and on every core (make bench sets OMP_NUM_THREADS=1, so that Open3D adds no
+// threads of its own) — and the whole examples/chapter4.json grid.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -12,6 +13,7 @@
 #include <fstream>
 
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 
 #include <open3d/geometry/KDTreeFlann.h>
 #include <open3d/geometry/PointCloud.h>
@@ -41,6 +43,7 @@ struct Setup {
   ProximalFemur femur;
   std::string source;
   std::unique_ptr<spatial::PointMeshQuery> surface;
+  std::vector<std::int32_t> roi;
   std::vector<Vector3d> pattern, targets;
   std::shared_ptr<open3d::geometry::PointCloud> target_cloud;
   std::unique_ptr<open3d::geometry::KDTreeFlann> kdtree;
@@ -66,7 +69,8 @@ Setup& setup() {
     s.femur = f.femur;
     s.source = "test femur (phantom not in this build)";
 #endif
-    const auto roi = roi_triangles(s.mesh, kRoiLo, kRoiHi);
+    s.roi = roi_triangles(s.mesh, kRoiLo, kRoiHi);
+    const auto& roi = s.roi;
     auto t0 = std::chrono::steady_clock::now();
     s.surface = std::make_unique<spatial::PointMeshQuery>(s.mesh, roi);
     s.bvh_build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -149,9 +153,11 @@ Open3dResult open3d_icp(const Setup& s, const std::vector<Vector3d>& points, con
 
 // The same study with Open3D: iteration i digitises from make_stream_rng(seed, i) exactly as
 // simulate_trial does (then the zero initial error), runs the nine starts, keeps the lowest RMSE.
+// Iterations run on the TBB threads, as ours do (the KD-tree's searches are const; Open3D's own
+// registration calls them from parallel loops).
 SimulationSummary open3d_study(const Setup& s, const SimulationParameters& p) {
   std::vector<RegistrationTrial> trials(static_cast<std::size_t>(p.monte_carlo));
-  for (std::size_t i = 0; i < trials.size(); ++i) {
+  tbb::parallel_for(std::size_t{0}, trials.size(), [&](std::size_t i) {
     auto rng = make_stream_rng(p.seed, i);
     const auto points = digitise(*s.surface, s.pattern, p.noise, rng);
     Vector3d c = Vector3d::Zero();
@@ -173,7 +179,7 @@ SimulationSummary open3d_study(const Setup& s, const SimulationParameters& p) {
     const Vector3d e = matrix_to_euler_xyz(t.transformation.linear());
     t.rotation_error_deg = Vector3d(rad_to_deg(e.x()), rad_to_deg(e.y()), rad_to_deg(e.z()));
     for (const auto& x : s.targets) t.tre_mm.push_back((t.transformation * x - x).norm());
-  }
+  });
   return summarise(std::move(trials));
 }
 
@@ -272,48 +278,94 @@ void BM_ClosestPointNearSurfaceGrid(benchmark::State& state) {
 }
 BENCHMARK(BM_ClosestPointNearSurfaceGrid);
 
+// Makes sure every cell list a study of study_parameters() visits is built on the shared query,
+// so that "warm" timings are warm whichever benchmarks ran before.
+void warm_shared_surface(Setup& s) {
+  static bool warmed = false;
+  if (!warmed) (void)run_simulation(*s.surface, s.pattern, s.targets, study_parameters());
+  warmed = true;
+}
+
+// The query a timed study runs on. Cold: a fresh one, made (hierarchy and grid frame) and later
+// dropped outside the timing, whose candidate lists the study's own queries build inside it;
+// the lists' statistics go to the counters. Warm: the shared one, whose lists are built.
+class StudyQuery {
+ public:
+  StudyQuery(benchmark::State& state, const Setup& s, bool cold) : state_(state), shared_(*s.surface) {
+    if (!cold) return;
+    state_.PauseTiming();
+    fresh_ = std::make_unique<spatial::PointMeshQuery>(s.mesh, s.roi);
+    fresh_->prepare_grid();
+    state_.ResumeTiming();
+  }
+  ~StudyQuery() {
+    if (!fresh_) return;
+    state_.PauseTiming();
+    const auto g = fresh_->grid_stats();
+    state_.counters["listed_cells"] = static_cast<double>(g.listed_cells);
+    state_.counters["entries_per_cell"] =
+        static_cast<double>(g.entries) / static_cast<double>(std::max<std::size_t>(1, g.listed_cells));
+    fresh_.reset();
+    state_.ResumeTiming();
+  }
+  StudyQuery(const StudyQuery&) = delete;
+  StudyQuery& operator=(const StudyQuery&) = delete;
+  const spatial::PointMeshQuery& get() const { return fresh_ ? *fresh_ : shared_; }
+
+ private:
+  benchmark::State& state_;
+  const spatial::PointMeshQuery& shared_;
+  std::unique_ptr<spatial::PointMeshQuery> fresh_;
+};
+
+// One study on every core. cold:1 gives each study a fresh query (see StudyQuery): what one
+// `register simulate` pays. cold:0 reuses the shared query whose lists are already built: what
+// each further study of a `register study` grid pays.
 void BM_StudyOurs(benchmark::State& state) {
   Setup& s = setup();
+  const bool cold = state.range(0) != 0;
+  if (!cold) warm_shared_surface(s);
   const SimulationParameters p = study_parameters();
   SimulationSummary summary;
   // Process CPU time (all threads) beside the wall time: the shared machine's load inflates
   // wall times, CPU seconds much less.
-  const std::clock_t c0 = std::clock();
-  for (auto _ : state) summary = run_simulation(*s.surface, s.pattern, s.targets, p);
-  state.counters["cpu_s_per_study"] =
-      static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC / static_cast<double>(state.iterations());
+  double cpu_s = 0;
+  for (auto _ : state) {
+    const StudyQuery query(state, s, cold);
+    const std::clock_t c0 = std::clock();
+    summary = run_simulation(query.get(), s.pattern, s.targets, p);
+    cpu_s += static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
+  }
+  state.counters["cpu_s_per_study"] = cpu_s / static_cast<double>(state.iterations());
   report(state, summary);
   state.SetLabel(s.source);
 }
-BENCHMARK(BM_StudyOurs)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+BENCHMARK(BM_StudyOurs)->Arg(1)->Arg(0)->ArgNames({"cold"})->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 
 // The same study on one TBB thread: its wall time is the study's CPU cost, free of idle
 // workers spinning (which the all-thread CPU counter above includes) and of how the other
 // core happens to be loaded; with BM_StudyOurs it shows how well the two cores are used.
-// The argument is the ICP step (IcpStep: 0 point-to-point, 1 Anderson, 2 Gauss–Newton, the
-// default), so that the steps are compared in the same run.
+// Arguments: the ICP step (IcpStep: 0 point-to-point, 1 Anderson, 2 Gauss–Newton, the
+// default), so that the steps are compared in the same run; and cold, as for BM_StudyOurs.
 void BM_StudyOursOneThread(benchmark::State& state) {
   Setup& s = setup();
   SimulationParameters p = study_parameters();
   p.criteria.step = static_cast<IcpStep>(state.range(0));
+  const bool cold = state.range(1) != 0;
+  if (!cold) warm_shared_surface(s);
   SimulationSummary summary;
   tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
-  // The first study also fills the candidate grid's lists (when no earlier benchmark of this
-  // run did): its time is the cold cost, the later ones the warm cost.
-  std::vector<double> seconds;
   for (auto _ : state) {
-    const auto t0 = std::chrono::steady_clock::now();
-    summary = run_simulation(*s.surface, s.pattern, s.targets, p);
-    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    const StudyQuery query(state, s, cold);
+    summary = run_simulation(query.get(), s.pattern, s.targets, p);
   }
-  state.counters["first_s"] = seconds.front();
-  state.counters["last_s"] = seconds.back();
   report(state, summary);
 }
 BENCHMARK(BM_StudyOursOneThread)
-    ->Arg(static_cast<int>(IcpStep::gauss_newton))
-    ->Arg(static_cast<int>(IcpStep::anderson))
-    ->ArgNames({"step"})
+    ->Args({static_cast<int>(IcpStep::gauss_newton), 1})
+    ->Args({static_cast<int>(IcpStep::gauss_newton), 0})
+    ->Args({static_cast<int>(IcpStep::anderson), 0})
+    ->ArgNames({"step", "cold"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(3);
@@ -329,32 +381,60 @@ void BM_StudyOpen3D(benchmark::State& state) {
 }
 BENCHMARK(BM_StudyOpen3D)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 
-// Both in one run: the ratio and both methods' errors side by side.
+// Both in one run: the ratio and both methods' errors side by side, thread for thread: on one
+// TBB thread (the issue measured Open3D on one) and on every core (Open3D's iterations spread
+// over the TBB threads like ours). Open3D's KD-tree is built once, outside the timing, as the
+// issue measured it; so is our hierarchy. Ours is "cold" (a fresh query, whose candidate lists
+// are built by the study's own queries, inside the timing: what one `register simulate` pays)
+// and "warm" (the shared query whose lists are already built: each further study of a
+// `register study` grid). `speedup_*` is Open3D's time over our cold one.
 void BM_StudyRatioVsOpen3D(benchmark::State& state) {
   Setup& s = setup();
+  warm_shared_surface(s);
   const SimulationParameters p = study_parameters();
-  double ours_s = 0, o3d_s = 0, ours_cpu = 0, o3d_cpu = 0;
-  SimulationSummary ours, o3d;
-  for (auto _ : state) {
-    const std::clock_t c0 = std::clock();
+  struct Times {
+    double cold = 0, warm = 0, open3d = 0;
+  } one, all;
+  SimulationSummary ours, warm, o3d;
+  auto seconds_since = [](std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  auto measure = [&](Times& t) {
+    const spatial::PointMeshQuery fresh(s.mesh, s.roi);
+    fresh.prepare_grid();
     auto t0 = std::chrono::steady_clock::now();
-    ours = run_simulation(*s.surface, s.pattern, s.targets, p);
-    auto t1 = std::chrono::steady_clock::now();
-    const std::clock_t c1 = std::clock();
+    ours = run_simulation(fresh, s.pattern, s.targets, p);
+    t.cold = seconds_since(t0);
+    t0 = std::chrono::steady_clock::now();
+    warm = run_simulation(*s.surface, s.pattern, s.targets, p);
+    t.warm = seconds_since(t0);
+    t0 = std::chrono::steady_clock::now();
     o3d = open3d_study(s, p);
-    auto t2 = std::chrono::steady_clock::now();
-    const std::clock_t c2 = std::clock();
-    ours_s = std::chrono::duration<double>(t1 - t0).count();
-    o3d_s = std::chrono::duration<double>(t2 - t1).count();
-    ours_cpu = static_cast<double>(c1 - c0) / CLOCKS_PER_SEC;
-    o3d_cpu = static_cast<double>(c2 - c1) / CLOCKS_PER_SEC;
+    t.open3d = seconds_since(t0);
+    // The grid changes the time, never the numbers.
+    if (warm.accuracy_rms_mm != ours.accuracy_rms_mm || warm.tre_mm.mean != ours.tre_mm.mean) {
+      state.SkipWithError("the warm study's numbers differ from the cold one's");
+    }
+  };
+  for (auto _ : state) {
+    {
+      tbb::global_control single(tbb::global_control::max_allowed_parallelism, 1);
+      measure(one);
+    }
+    measure(all);
   }
-  state.counters["ours_s"] = ours_s;
-  state.counters["open3d_s"] = o3d_s;
-  state.counters["speedup"] = o3d_s / ours_s;
-  // CPU seconds (all threads): ours runs on the TBB threads, Open3D on one.
-  state.counters["ours_cpu_s"] = ours_cpu;
-  state.counters["open3d_cpu_s"] = o3d_cpu;
+  state.counters["threads"] = static_cast<double>(
+      tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+  state.counters["ours_1t_s"] = one.cold;
+  state.counters["ours_1t_warm_s"] = one.warm;
+  state.counters["open3d_1t_s"] = one.open3d;
+  state.counters["speedup_1t"] = one.open3d / one.cold;
+  state.counters["speedup_1t_warm"] = one.open3d / one.warm;
+  state.counters["ours_s"] = all.cold;
+  state.counters["ours_warm_s"] = all.warm;
+  state.counters["open3d_s"] = all.open3d;
+  state.counters["speedup"] = all.open3d / all.cold;
+  state.counters["speedup_warm"] = all.open3d / all.warm;
   report(state, ours, "ours_");
   report(state, o3d, "o3d_");
 }
@@ -367,9 +447,11 @@ void BM_Chapter4Study(benchmark::State& state) {
   const auto study = parse_study_config(nlohmann::json::parse(in), config.parent_path(), config.string());
   double rms_sum = 0;
   for (auto _ : state) {
+    // A fresh query, as `register study` makes: its hierarchy, grid frame and lists are timed.
+    const spatial::PointMeshQuery surface(s.mesh, s.roi);
     for (const auto& e : study.experiments) {
       const auto pattern = generate_pattern(s.mesh, s.femur, e.regions, e.points, e.pattern_seed).positions();
-      rms_sum += run_simulation(*s.surface, pattern, s.targets, e.parameters).accuracy_rms_mm;
+      rms_sum += run_simulation(surface, pattern, s.targets, e.parameters).accuracy_rms_mm;
     }
   }
   state.counters["experiments"] = static_cast<double>(study.experiments.size());
