@@ -278,8 +278,10 @@ void BM_ClosestPointNearSurfaceGrid(benchmark::State& state) {
 }
 BENCHMARK(BM_ClosestPointNearSurfaceGrid);
 
-// Makes sure every cell list a study of study_parameters() visits is built on the shared query,
-// so that "warm" timings are warm whichever benchmarks ran before.
+// Runs one study of study_parameters() on the shared query first, so that "warm" timings find
+// the lists a study builds already built, whichever benchmarks ran before. (Cells a study visits
+// only once or twice get their lists in later studies, as the visits add up: warm timings can
+// still fall a little from one study to the next.)
 void warm_shared_surface(Setup& s) {
   static bool warmed = false;
   if (!warmed) (void)run_simulation(*s.surface, s.pattern, s.targets, study_parameters());
