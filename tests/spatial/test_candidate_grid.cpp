@@ -303,11 +303,11 @@ TEST(CandidateGrid, EveryPathGivesTheSameBits) {
 
 TEST(CandidateGrid, ListsAreBuiltOnTheNthVisit) {
   const auto m = orthosim::test::make_bumpy_sphere(25.0, 40, 24);
+  const PointMeshQuery plain(m);
   for (int n : {1, 2, 3, 5}) {
     PointMeshQueryOptions o;
     o.grid_list_on_visit = n;
     const PointMeshQuery q(m, {}, o);
-    const PointMeshQuery plain(m);
     const Vector3d p = plain.closest_point(Vector3d(3, 4, 30)).point + Vector3d(0.1, -0.2, 0.3);
     for (int visit = 1; visit <= 6; ++visit) {
       expect_exact(m, q.closest_point_near(p), p);
@@ -318,7 +318,7 @@ TEST(CandidateGrid, ListsAreBuiltOnTheNthVisit) {
   PointMeshQueryOptions o;
   o.grid_list_on_visit = 0;
   const PointMeshQuery q(m, {}, o);
-  const Vector3d p = PointMeshQuery(m).closest_point(Vector3d(0, 0, 30)).point;
+  const Vector3d p = plain.closest_point(Vector3d(0, 0, 30)).point;
   (void)q.closest_point_near(p);
   EXPECT_EQ(q.grid_stats().listed_cells, 1u);
 }
