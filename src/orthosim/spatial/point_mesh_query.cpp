@@ -9,6 +9,9 @@
 #include <string>
 #include <utility>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/float_rounding.hpp"
@@ -24,13 +27,27 @@ inline bool closer(double d2, std::int32_t slot, double best_d2, std::int32_t be
   return d2 < best_d2 || (d2 == best_d2 && slot < best_slot);
 }
 
-// Squared distance from p to the box [lo, hi] (0 inside).
+// a > b ? a : b, and max(x, 0) (0 for NaN), in one instruction where SSE2 has it: GCC 12
+// compiles std::max on doubles in these loops into branches, and in a search their outcome
+// is a coin toss for the branch predictor (cachegrind: a third of the search's mispredicted
+// branches). The same value either way.
+inline double greater_of(double a, double b) {
+#if defined(__SSE2__)
+  return _mm_cvtsd_f64(_mm_max_sd(_mm_set_sd(a), _mm_set_sd(b)));
+#else
+  return a > b ? a : b;
+#endif
+}
+inline double positive_part(double x) { return greater_of(x, 0.0); }
+
+// Squared distance from p to the box [lo, hi] (0 inside). Without branches: which side of a
+// box the point lies on is unpredictable (the ternary form of this line took 42 % of the
+// search's mispredicted branches, cachegrind, far queries). At most one of below and above
+// is positive, so the maximum is the same value as the ternary's.
 inline double box_distance2(const double* lo, const double* hi, const Eigen::Vector3d& p) {
   double d2 = 0;
   for (int k = 0; k < 3; ++k) {
-    const double below = lo[k] - p[k];
-    const double above = p[k] - hi[k];
-    const double d = below > 0 ? below : (above > 0 ? above : 0.0);
+    const double d = positive_part(greater_of(lo[k] - p[k], p[k] - hi[k]));
     d2 += d * d;
   }
   return d2;
@@ -170,9 +187,8 @@ PointMeshQuery::PointMeshQuery(const mesh::TriangleMesh& mesh, std::span<const s
       range_end[i] = range_end[static_cast<std::size_t>(node.first) + 1];
     }
   }
-  node_bounds_.resize(nodes_.size());
   for (std::size_t i = 0; i < nodes_.size(); ++i) {
-    node_bounds_[i] = coin_of(&corners_[static_cast<std::size_t>(range_begin[i])],
+    nodes_[i].coin = coin_of(&corners_[static_cast<std::size_t>(range_begin[i])],
                               static_cast<std::size_t>(range_end[i] - range_begin[i]), slack);
   }
 }
@@ -225,6 +241,18 @@ inline bool PointMeshQuery::farther_than(const SlotBound& b, const Eigen::Vector
   const double reach = best_d + b.r;
   if (v2 > reach * reach) return true;
   return coin_farther_than(b, vx, vy, vz, v2, best2);
+}
+
+// The coin's lower bound, squared, without branches (the sum is the same as in
+// coin_farther_than, except that the rim term is max(0, √w² − r), which can exceed the
+// branch's zero by an ulp when w² ≤ r²: far inside the slack, so still a lower bound).
+inline double PointMeshQuery::coin_distance2(const SlotBound& b, const Eigen::Vector3d& p) {
+  const double vx = p.x() - b.s[0], vy = p.y() - b.s[1], vz = p.z() - b.s[2];
+  const double v2 = vx * vx + vy * vy + vz * vz;
+  const double alpha = vx * b.n[0] + vy * b.n[1] + vz * b.n[2];
+  const double off_face = positive_part(std::abs(alpha) - b.t);
+  const double off_rim = positive_part(std::sqrt(positive_part(v2 - alpha * alpha)) - b.r);
+  return off_face * off_face + off_rim * off_rim;
 }
 
 inline bool PointMeshQuery::coin_farther_than(const SlotBound& b, double vx, double vy, double vz, double v2,
@@ -629,27 +657,48 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
   Entry stack[128];  // depth ≤ log2(n) + 1 with median splits; 128 is far beyond any mesh
   int top = 0;
   std::int32_t best_slot = skip_slot;
-  double best_d = std::sqrt(best.squared_distance);
   stack[top++] = {0, box_distance2(nodes_[0].lo, nodes_[0].hi, p)};
   while (top > 0) {
     const Entry e = stack[--top];
     // Strictly: a node at exactly the best distance may hold an equally close triangle of a
     // lower slot, which wins the tie.
     if (e.d2 > best.squared_distance) continue;
-    if (farther_than(node_bounds_[static_cast<std::size_t>(e.node)], p, best_d, best.squared_distance)) continue;
     const Node& node = nodes_[static_cast<std::size_t>(e.node)];
+    if (coin_distance2(node.coin, p) > best.squared_distance) continue;
     if (node.count > 0) {
-      for (std::int32_t s = node.first; s < node.first + node.count; ++s) {
-        if (s == skip_slot) continue;
-        if (farther_than(bounds_[static_cast<std::size_t>(s)], p, best_d, best.squared_distance)) continue;
-        const Corners& c = corners_[static_cast<std::size_t>(s)];
-        const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
-        if (closer(r.squared_distance, s, best.squared_distance, best_slot)) {
-          best.point = r.point;
-          best.squared_distance = r.squared_distance;
-          best.feature = r.feature;
-          best_slot = s;
-          best_d = std::sqrt(r.squared_distance);
+      // First every slot's coin bound, without branches, keeping the slots it does not rule
+      // out against the best so far; then, in slot order, the exact tests of those still not
+      // ruled out by the best as it tightens. Each slot is thus judged by its coin against
+      // the same best as in a test-as-you-go loop, without a mispredicted branch per slot.
+      constexpr std::int32_t kRun = 32;
+      for (std::int32_t run = node.first; run < node.first + node.count; run += kRun) {
+        const std::int32_t run_end = std::min(run + kRun, node.first + node.count);
+        std::int32_t kept[kRun];
+        double kept_bound2[kRun];
+        int n_kept = 0;
+        for (std::int32_t s = run; s < run_end; ++s) {
+          const double lb2 = coin_distance2(bounds_[static_cast<std::size_t>(s)], p);
+          kept[n_kept] = s;
+          kept_bound2[n_kept] = lb2;
+          n_kept += (lb2 <= best.squared_distance) & (s != skip_slot);
+        }
+        // The exact tests read the corners (72 bytes, often two lines): ask for them all first.
+        for (int k = 0; k < n_kept; ++k) {
+          const char* c = reinterpret_cast<const char*>(&corners_[static_cast<std::size_t>(kept[k])]);
+          __builtin_prefetch(c);
+          __builtin_prefetch(c + sizeof(Corners) - 1);
+        }
+        for (int k = 0; k < n_kept; ++k) {
+          if (kept_bound2[k] > best.squared_distance) continue;
+          const std::int32_t s = kept[k];
+          const Corners& c = corners_[static_cast<std::size_t>(s)];
+          const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
+          if (closer(r.squared_distance, s, best.squared_distance, best_slot)) {
+            best.point = r.point;
+            best.squared_distance = r.squared_distance;
+            best.feature = r.feature;
+            best_slot = s;
+          }
         }
       }
       continue;
@@ -657,16 +706,21 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
     const std::int32_t l = node.first, r = node.first + 1;
     const Node& ln = nodes_[static_cast<std::size_t>(l)];
     const Node& rn = nodes_[static_cast<std::size_t>(r)];
+    // Their coins are read when they are popped (the nearer one next): ask for them now, while
+    // the boxes load.
+    __builtin_prefetch(&ln.coin);
+    __builtin_prefetch(&rn.coin);
     const double dl = box_distance2(ln.lo, ln.hi, p);
     const double dr = box_distance2(rn.lo, rn.hi, p);
-    // Nearer child on top of the stack: it is searched first and tightens the bound.
-    if (dl <= dr) {
-      if (dr <= best.squared_distance) stack[top++] = {r, dr};
-      if (dl <= best.squared_distance) stack[top++] = {l, dl};
-    } else {
-      if (dl <= best.squared_distance) stack[top++] = {l, dl};
-      if (dr <= best.squared_distance) stack[top++] = {r, dr};
-    }
+    // Nearer child on top of the stack (the left one when level): it is searched first and
+    // tightens the bound. Pushed without branches; a child beyond the best is not kept.
+    const bool left_nearer = dl <= dr;
+    const Entry nearer{left_nearer ? l : r, left_nearer ? dl : dr};
+    const Entry farther{left_nearer ? r : l, left_nearer ? dr : dl};
+    stack[top] = farther;
+    top += farther.d2 <= best.squared_distance;
+    stack[top] = nearer;
+    top += nearer.d2 <= best.squared_distance;
   }
   if (best_slot >= 0) best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];
   return best;

@@ -131,12 +131,6 @@ class PointMeshQuery {
   bool contains_triangle(std::int32_t t) const;
 
  private:
-  struct Node {
-    double lo[3];
-    double hi[3];
-    std::int32_t first;  ///< leaf: first slot; inner: index of the left child (right = first + 1)
-    std::int32_t count;  ///< leaf: number of triangles (> 0); inner: 0
-  };
   struct Corners {
     Eigen::Vector3d a, b, c;
   };
@@ -153,8 +147,21 @@ class PointMeshQuery {
     double n[3];  ///< zero for a degenerate triangle: the coin is then the ball of radius r
     double r, t;
   };
+  /// A node of the box hierarchy with the coin of its triangles (see SlotBound). The coin
+  /// sits in the cache line after the box: a search reads a child's box when its parent is
+  /// opened and the child's coin when the child is popped, and the pair of lines comes in
+  /// together (the two lines of an aligned 128-byte block; the search also prefetches it).
+  struct alignas(128) Node {
+    double lo[3];
+    double hi[3];
+    std::int32_t first;  ///< leaf: first slot; inner: index of the left child (right = first + 1)
+    std::int32_t count;  ///< leaf: number of triangles (> 0); inner: 0
+    SlotBound coin;
+  };
   static SlotBound coin_of(const Corners* run, std::size_t count, double slack);
   static bool farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2);
+  /// The coin's lower bound on the squared distance from p (its ball included), without branches.
+  static double coin_distance2(const SlotBound& b, const Eigen::Vector3d& p);
   /// The coin part of farther_than (without its ball), for v = p − s with |v|² = v2.
   static bool coin_farther_than(const SlotBound& b, double vx, double vy, double vz, double v2, double best2);
 
@@ -177,7 +184,6 @@ class PointMeshQuery {
   std::vector<Node> nodes_;
   std::vector<Corners> corners_;            ///< in leaf (slot) order
   std::vector<SlotBound> bounds_;           ///< in slot order
-  std::vector<SlotBound> node_bounds_;      ///< the coin of each node's triangles
   std::vector<std::int32_t> triangle_of_slot_;
   std::vector<std::int32_t> slot_of_triangle_;  ///< −1 when the triangle is not in the query
 };
