@@ -591,36 +591,72 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
     hint_result = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
     bound2 = hint_result.squared_distance;
   }
+  if (hint_slot < 0 && count > 0) {
+    // No hint: the entry nearest the cell's centre bounds the scan instead (it only bounds,
+    // like a hint: its answer counts when its entry comes up).
+    hint_slot = list[0].slot;
+    const Corners& t = corners_[static_cast<std::size_t>(hint_slot)];
+    hint_result = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
+    bound2 = hint_result.squared_distance;
+  }
   double bound = std::sqrt(bound2);
   MeshPointResult best;
   std::int32_t best_slot = -1;
-  for (std::uint32_t e = 0; e < count; ++e) {
-    const GridEntry entry = list[e];
-    // |p − T| ≥ |c − T| − |p − c|: this triangle and every later one (sorted) are farther.
-    if (static_cast<double>(entry.lower) - delta > bound + slack) break;
-    geometry::ClosestPointResult r;
-    if (entry.slot == hint_slot) {
-      r = hint_result;
-    } else {
-      // The entry's ball, then the triangle's coin: |p − T| ≥ |p − ball| − radius.
+  // In runs of entries: first the entries' balls, without branches (whether a ball prunes is
+  // unpredictable), keeping those that the bound at the run's start does not rule out; then
+  // their coins, likewise; then, in list order, the exact tests of those that the bound, as it
+  // tightens, still does not rule out. Every test is a lower bound, so what is skipped is
+  // strictly farther than the least, as in a test-as-you-go loop.
+  constexpr std::uint32_t kRun = 16;
+  bool ended = false;
+  for (std::uint32_t run = 0; run < count && !ended; run += kRun) {
+    const std::uint32_t run_end = std::min(count, run + kRun);
+    std::uint32_t kept[kRun];
+    int n_kept = 0;
+    for (std::uint32_t e = run; e < run_end; ++e) {
+      const GridEntry& entry = list[e];
+      // |p − T| ≥ |c − T| − |p − c|: this triangle and every later one (sorted) are farther.
+      if (static_cast<double>(entry.lower) - delta > bound + slack) {
+        ended = true;
+        break;
+      }
+      // The entry's ball: |p − T| ≥ |p − ball| − radius.
       const double bx = q.x() - entry.ball[0], by = q.y() - entry.ball[1], bz = q.z() - entry.ball[2];
       const double reach = bound + static_cast<double>(entry.radius);
-      if (bx * bx + by * by + bz * bz > reach * reach) continue;
-      // The coin alone: its own ball is the entry's (about the same centre, as stored in float).
-      const SlotBound& coin = bounds_[static_cast<std::size_t>(entry.slot)];
-      const double vx = p.x() - coin.s[0], vy = p.y() - coin.s[1], vz = p.z() - coin.s[2];
-      if (coin_farther_than(coin, vx, vy, vz, vx * vx + vy * vy + vz * vz, bound2)) continue;
-      const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
-      r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
+      kept[n_kept] = e;
+      n_kept += (bx * bx + by * by + bz * bz <= reach * reach) | (entry.slot == hint_slot);
     }
-    if (closer(r.squared_distance, entry.slot, best.squared_distance, best_slot)) {
-      best.point = r.point;
-      best.squared_distance = r.squared_distance;
-      best.feature = r.feature;
-      best_slot = entry.slot;
-      if (r.squared_distance < bound2) {
-        bound2 = r.squared_distance;
-        bound = std::sqrt(bound2);
+    // The coins (their own ball is the entry's, about the same centre, as stored in float).
+    double coin_bound2[kRun];
+    for (int k = 0; k < n_kept; ++k) {
+      const std::int32_t slot = list[kept[k]].slot;
+      coin_bound2[k] = slot == hint_slot ? 0.0 : coin_distance2(bounds_[static_cast<std::size_t>(slot)], p);
+    }
+    int n_tested = 0;
+    for (int k = 0; k < n_kept; ++k) {
+      kept[n_tested] = kept[k];
+      coin_bound2[n_tested] = coin_bound2[k];
+      n_tested += coin_bound2[k] <= bound2;
+    }
+    for (int k = 0; k < n_tested; ++k) {
+      const GridEntry& entry = list[kept[k]];
+      if (coin_bound2[k] > bound2) continue;
+      geometry::ClosestPointResult r;
+      if (entry.slot == hint_slot) {
+        r = hint_result;
+      } else {
+        const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
+        r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
+      }
+      if (closer(r.squared_distance, entry.slot, best.squared_distance, best_slot)) {
+        best.point = r.point;
+        best.squared_distance = r.squared_distance;
+        best.feature = r.feature;
+        best_slot = entry.slot;
+        if (r.squared_distance < bound2) {
+          bound2 = r.squared_distance;
+          bound = std::sqrt(bound2);
+        }
       }
     }
   }
