@@ -29,8 +29,9 @@ inline bool closer(double d2, std::int32_t slot, double best_d2, std::int32_t be
 
 // a > b ? a : b, and max(x, 0) (0 for NaN), in one instruction where SSE2 has it: GCC 12
 // compiles std::max on doubles in these loops into branches, and in a search their outcome
-// is a coin toss for the branch predictor (cachegrind: a third of the search's mispredicted
-// branches). The same value either way.
+// is a coin toss for the branch predictor (cachegrind, far queries: more than half of the
+// search's mispredicted branches once box_distance2 had lost its ternary). The same value
+// either way.
 inline double greater_of(double a, double b) {
 #if defined(__SSE2__)
   return _mm_cvtsd_f64(_mm_max_sd(_mm_set_sd(a), _mm_set_sd(b)));

@@ -149,8 +149,9 @@ class PointMeshQuery {
   };
   /// A node of the box hierarchy with the coin of its triangles (see SlotBound). The coin
   /// sits in the cache line after the box: a search reads a child's box when its parent is
-  /// opened and the child's coin when the child is popped, and the pair of lines comes in
-  /// together (the two lines of an aligned 128-byte block; the search also prefetches it).
+  /// opened and the child's coin when the child is popped. The search prefetches the coin
+  /// with the box, and the two lines of an aligned 128-byte block often arrive together anyway
+  /// (the L2's adjacent-line prefetch).
   struct alignas(128) Node {
     double lo[3];
     double hi[3];
