@@ -1,6 +1,7 @@
 // `orthosim register simulate|study|pattern`: the registration point-pattern simulator of
 // chapter 4 (§4.2): region-labelled patterns on the proximal femur, the Monte-Carlo ICP
 // simulation with Table 4-1's perturbations, and the study grid behind Figs. 4-7 to 4-18.
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <iostream>
@@ -312,14 +313,26 @@ void add_study(CLI::App& group) {
     std::vector<std::string> group_order;
     std::map<std::string, std::vector<std::pair<std::string, registration::SimulationSummary>>> groups;
     std::map<std::string, registration::Pattern> generated;  // identical patterns are made once
+    // Experiments already run: an experiment with the same pattern and parameters as one of
+    // them (chapter4.json's 40-point, δ = 5 mm and θ = 5° rows repeat "all three") gives the
+    // same numbers, so its result is reused and marked "same_as" in study.json.
+    struct Done {
+      std::string pattern_key;
+      registration::SimulationParameters parameters;
+      std::string label;
+      registration::SimulationSummary summary;  // without its trials
+    };
+    std::vector<Done> done;
     std::cout << fmt::format("{:<10} {:<28} {:>6} {:>9} {:>9} {:>9} {:>9} {:>7}\n", "group", "experiment", "points",
                              "RMS mm", "2SD t mm", "2SD r deg", "TRE mm", "s");
     for (const auto& e : study.experiments) {
       registration::Pattern pattern;
+      std::string key;
       if (e.pattern_file) {
         pattern = registration::read_pattern(*e.pattern_file);
+        key = "file:" + fs::absolute(*e.pattern_file).lexically_normal().string();
       } else {
-        std::string key = std::to_string(e.points) + "/" + std::to_string(e.pattern_seed);
+        key = std::to_string(e.points) + "/" + std::to_string(e.pattern_seed);
         for (Region r : e.regions) key += std::string("/") + registration::to_string(r);
         auto it = generated.find(key);
         if (it == generated.end()) {
@@ -329,25 +342,32 @@ void add_study(CLI::App& group) {
         }
         pattern = it->second;
       }
+      const auto same = std::find_if(done.begin(), done.end(), [&](const Done& d) {
+        return d.pattern_key == key && d.parameters == e.parameters;
+      });
       const auto t0 = std::chrono::steady_clock::now();
-      auto summary = registration::run_simulation(*surface, pattern.positions(), targets, e.parameters,
-                                                  config->c_str() + (": " + e.name));
+      auto summary = same != done.end() ? same->summary
+                                        : registration::run_simulation(*surface, pattern.positions(), targets,
+                                                                       e.parameters, config->c_str() + (": " + e.name));
       const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       csv += registration::study_csv_row(e, pattern.points.size(), summary, seconds);
-      std::cout << fmt::format("{:<10} {:<28} {:>6} {:>9.3f} {:>9.3f} {:>9.3f} {:>9.3f} {:>7.2f}\n", e.group, e.name,
+      std::cout << fmt::format("{:<10} {:<28} {:>6} {:>9.3f} {:>9.3f} {:>9.3f} {:>9.3f} {:>7.2f}{}\n", e.group, e.name,
                                pattern.points.size(), summary.accuracy_rms_mm, summary.translation_mm.all_2sd,
-                               summary.rotation_deg.all_2sd, summary.tre_mm.mean, seconds);
+                               summary.rotation_deg.all_2sd, summary.tre_mm.mean, seconds,
+                               same != done.end() ? "  (same as " + same->label + ")" : std::string());
       nlohmann::json ej = {{"group", e.group}, {"name", e.name}, {"points", pattern.points.size()},
                            {"parameters", registration::parameters_to_json(e.parameters)}, {"seconds", seconds}};
       nlohmann::json regions = nlohmann::json::array();
       for (Region r : e.regions) regions.push_back(registration::to_string(r));
       ej["regions"] = regions;
       if (e.pattern_file) ej["pattern"] = describe_input(*e.pattern_file);
+      if (same != done.end()) ej["same_as"] = same->label;
       const nlohmann::json results = registration::summary_to_json(summary, false);
       for (const auto& [k, v] : results.items()) ej[k] = v;
       experiments.push_back(ej);
       if (!groups.count(e.group)) group_order.push_back(e.group);
       summary.trials.clear();
+      if (same == done.end()) done.push_back({key, e.parameters, e.group + "/" + e.name, summary});
       groups[e.group].emplace_back(e.name, std::move(summary));
     }
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

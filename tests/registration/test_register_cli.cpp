@@ -79,16 +79,30 @@ TEST(RegisterCli, PatternSimulateAndStudy) {
                       {"experiments",
                        {{{"group", "access"}, {"name", "direct"}, {"regions", {"direct"}}, {"points", 20}},
                         {{"group", "access"}, {"name", "direct+lateral"}, {"regions", "direct,lateral"}, {"points", 20}},
-                        {{"group", "delta"}, {"name", "file"}, {"pattern", "p.csv"}, {"delta", 0}}}}};
+                        {{"group", "delta"}, {"name", "file"}, {"pattern", "p.csv"}, {"delta", 0}},
+                        // The same pattern and parameters as direct+lateral: its result is reused.
+                        {{"group", "repeat"}, {"name", "again"}, {"regions", "direct,lateral"}, {"points", 20}},
+                        // The same but for the seed: run anew.
+                        {{"group", "repeat"}, {"name", "seed 12"}, {"regions", "direct,lateral"}, {"points", 20}, {"seed", 12}}}}};
   std::ofstream(config) << c.dump(2);
   const auto dir = f.dir / "study";
   r = test::run_cli("register study --config " + config + " --out " + dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string csv = test::slurp(dir / "study.csv");
-  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 4);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 6);
   EXPECT_NE(csv.find("access,direct+lateral,20,direct+lateral"), std::string::npos) << csv;
   const auto sj = nlohmann::json::parse(test::slurp(dir / "study.json"));
-  EXPECT_EQ(sj["experiments"].size(), 3u);
+  ASSERT_EQ(sj["experiments"].size(), 5u);
+  const auto& original = sj["experiments"][1];
+  const auto& again = sj["experiments"][3];
+  const auto& reseeded = sj["experiments"][4];
+  EXPECT_FALSE(original.contains("same_as"));
+  EXPECT_EQ(again["same_as"], "access/direct+lateral");
+  EXPECT_FALSE(reseeded.contains("same_as"));
+  for (const char* k : {"accuracy_rms_mm", "consistency_2sd", "tre_mm", "mean_correspondence_passes"}) {
+    EXPECT_EQ(again[k], original[k]) << k;
+  }
+  EXPECT_NE(reseeded["accuracy_rms_mm"], original["accuracy_rms_mm"]);
   for (const char* g : {"access", "delta"})
     for (const char* chart : {"accuracy", "translation_2sd", "rotation_2sd", "tre"})
       EXPECT_NE(test::slurp(dir / (std::string(g) + "_" + chart + ".svg")).find("<svg"), std::string::npos);

@@ -49,6 +49,7 @@ struct IcpCriteria {
   /// Answer through the model's candidate grid (PointMeshQuery::closest_point_near, built once
   /// per model on first use); exact either way, a speed switch only.
   bool candidate_grid = true;
+  bool operator==(const IcpCriteria&) const = default;
 };
 
 /// "point-to-point", "anderson", "gauss-newton" (as the CLI and study files spell them).

@@ -24,6 +24,7 @@ struct NoiseModel {
   double tracking_mm = 0.25;
   /// eq. 4-1: sqrt(human² + segmentation² + tracking²).
   double combined_mm() const;
+  bool operator==(const NoiseModel&) const = default;
 };
 
 /// Initial registration (§4.2, step c): the identity (the gold standard) plus Gaussian errors,
@@ -35,12 +36,14 @@ struct InitialRegistration {
   /// when given, the Gaussian errors above are not used.
   std::vector<Eigen::Vector3d> landmarks;
   double landmark_noise_mm = 1.0;
+  bool operator==(const InitialRegistration&) const = default;
 };
 
 /// Table 4-1: δ in x and y, θ about z (through the centroid of the registration points).
 struct Perturbation {
   double delta_mm = 5.0;
   double theta_deg = 5.0;
+  bool operator==(const Perturbation&) const = default;
 };
 
 struct SimulationParameters {
@@ -50,6 +53,9 @@ struct SimulationParameters {
   IcpCriteria criteria;
   int monte_carlo = 100;  ///< N iterations
   std::uint64_t seed = 1;
+  /// Every field equal: run_simulation gives the same numbers for the same pattern, surface
+  /// and targets (the study runner reuses the result of an identical experiment).
+  bool operator==(const SimulationParameters&) const = default;
 };
 
 /// The nine starts of Table 4-1 (original first), as transforms applied after the initial
