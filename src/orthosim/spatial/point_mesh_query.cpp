@@ -27,6 +27,17 @@ inline bool closer(double d2, std::int32_t slot, double best_d2, std::int32_t be
   return d2 < best_d2 || (d2 == best_d2 && slot < best_slot);
 }
 
+// Makes slot's exact answer r the best when closer() says it wins; true when it did.
+inline bool take_if_closer(const geometry::ClosestPointResult& r, std::int32_t slot, MeshPointResult& best,
+                           std::int32_t& best_slot) {
+  if (!closer(r.squared_distance, slot, best.squared_distance, best_slot)) return false;
+  best.point = r.point;
+  best.squared_distance = r.squared_distance;
+  best.feature = r.feature;
+  best_slot = slot;
+  return true;
+}
+
 // a > b ? a : b, and max(x, 0) (0 for NaN), in one instruction where SSE2 has it: GCC 12
 // compiles std::max on doubles in these loops into branches, and in a search their outcome
 // is a coin toss for the branch predictor (cachegrind, far queries: more than half of the
@@ -352,13 +363,7 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, Neighbou
     std::int32_t best_slot = -1;
     for (const std::int32_t slot : cache.slots) {
       const Corners& c = corners_[static_cast<std::size_t>(slot)];
-      const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
-      if (closer(r.squared_distance, slot, best.squared_distance, best_slot)) {
-        best.point = r.point;
-        best.squared_distance = r.squared_distance;
-        best.feature = r.feature;
-        best_slot = slot;
-      }
+      take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), slot, best, best_slot);
     }
     const double d = std::sqrt(best.squared_distance);
     // Exact when d + moved ≤ radius; used only while the list is not much larger than needed.
@@ -649,15 +654,9 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
         const Corners& t = corners_[static_cast<std::size_t>(entry.slot)];
         r = geometry::closest_point_on_triangle(p, t.a, t.b, t.c);
       }
-      if (closer(r.squared_distance, entry.slot, best.squared_distance, best_slot)) {
-        best.point = r.point;
-        best.squared_distance = r.squared_distance;
-        best.feature = r.feature;
-        best_slot = entry.slot;
-        if (r.squared_distance < bound2) {
-          bound2 = r.squared_distance;
-          bound = std::sqrt(bound2);
-        }
+      if (take_if_closer(r, entry.slot, best, best_slot) && r.squared_distance < bound2) {
+        bound2 = r.squared_distance;
+        bound = std::sqrt(bound2);
       }
     }
   }
@@ -729,13 +728,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
           if (kept_bound2[k] > best.squared_distance) continue;
           const std::int32_t s = kept[k];
           const Corners& c = corners_[static_cast<std::size_t>(s)];
-          const geometry::ClosestPointResult r = geometry::closest_point_on_triangle(p, c.a, c.b, c.c);
-          if (closer(r.squared_distance, s, best.squared_distance, best_slot)) {
-            best.point = r.point;
-            best.squared_distance = r.squared_distance;
-            best.feature = r.feature;
-            best_slot = s;
-          }
+          take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), s, best, best_slot);
         }
       }
       continue;
