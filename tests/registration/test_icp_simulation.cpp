@@ -271,12 +271,16 @@ TEST(Simulation, NeighbourhoodCacheGivesTheSameRegistrations) {
   const auto pattern = cap_pattern(q, 20);
   SimulationParameters p;
   p.monte_carlo = 6;
+  p.criteria.neighbourhood_cache = false;
+  p.criteria.candidate_grid = false;
   const auto plain = run_simulation(q, pattern, {}, p);
   p.criteria.neighbourhood_cache = true;
   const auto cached = run_simulation(q, pattern, {}, p);
+  // Every path gives the same bits (ties go to the lower slot), so the registrations agree
+  // exactly, not only within a tolerance.
   for (std::size_t i = 0; i < plain.trials.size(); ++i) {
-    EXPECT_LT((plain.trials[i].transformation.matrix() - cached.trials[i].transformation.matrix()).cwiseAbs().maxCoeff(),
-              1e-9);
+    EXPECT_EQ(plain.trials[i].transformation.matrix(), cached.trials[i].transformation.matrix()) << i;
+    EXPECT_EQ(plain.trials[i].correspondence_passes, cached.trials[i].correspondence_passes) << i;
   }
 }
 
@@ -288,6 +292,7 @@ TEST(Simulation, CandidateGridGivesTheSameRegistrations) {
   SimulationParameters p;
   p.monte_carlo = 8;
   p.perturbation.delta_mm = 10.0;  // starts beyond the grid's band: both paths are exercised
+  p.criteria.neighbourhood_cache = false;  // else the grid is not consulted
   p.criteria.candidate_grid = false;
   const auto plain = run_simulation(q, pattern, {}, p);
   p.criteria.candidate_grid = true;
@@ -309,6 +314,7 @@ TEST(Icp, CandidateGridMatchesTheHierarchyIterationByIteration) {
   for (int limit = 1; limit <= 12; ++limit) {
     IcpCriteria c;
     c.max_iterations = limit;
+    c.neighbourhood_cache = false;
     c.candidate_grid = false;
     const IcpResult a = icp(q, pattern, start, c);
     c.candidate_grid = true;

@@ -182,4 +182,41 @@ TEST(PointMeshQuery, NeighbourhoodCacheIsExact) {
     }
   }
 }
+
+TEST(PointMeshQuery, NeighbourhoodCacheKeepsItsListWhileThePointTravels) {
+  // As in ICP's perturbed starts: a point settles at A, goes far away (the first pass of the
+  // next start) and comes back near A. The list built at A stays put while the point travels,
+  // and every answer near A, from the list or not, is the hierarchy's to the bit, up to and
+  // beyond the edge of what the list can answer (a point that moved s from A is answered from
+  // it only when its distance d satisfies d + s ≤ the list's radius).
+  const auto m = orthosim::test::make_bumpy_sphere(25.0, 64, 40);
+  const PointMeshQuery q(m);
+  auto rng = orthosim::make_stream_rng(9, 0);
+  const double margin = 0.5;
+  int compared = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const Vector3d dir = random_point(rng, 1.0).normalized();
+    const Vector3d a = dir * (25.0 + 0.3 * std::uniform_real_distribution<double>(-1.0, 1.0)(rng));
+    orthosim::spatial::NeighbourhoodCache cache;
+    (void)q.closest_point(a, cache, margin);
+    (void)q.closest_point(a + Vector3d(1e-4, 0, 0), cache, margin);  // settled: the list is built here
+    ASSERT_GE(cache.radius, 0.0);
+    const Vector3d centre = cache.centre;
+    for (int k = 0; k < 30; ++k) {
+      const Vector3d far = a + 6.0 * random_point(rng, 1.0).normalized();
+      const MeshPointResult f = q.closest_point(far, cache, margin);
+      EXPECT_EQ(f.squared_distance, q.closest_point(far).squared_distance);
+      EXPECT_EQ(cache.centre, centre) << "a point passing through keeps its list";
+      const Vector3d back = a + (5.0 * margin * k / 29.0) * random_point(rng, 1.0).normalized();
+      const MeshPointResult r = q.closest_point(back, cache, margin);
+      const MeshPointResult h = q.closest_point(back);
+      EXPECT_EQ(r.triangle, h.triangle) << trial << " " << k;
+      EXPECT_EQ(r.point, h.point) << trial << " " << k;
+      EXPECT_EQ(r.squared_distance, h.squared_distance) << trial << " " << k;
+      EXPECT_EQ(r.squared_distance, linear_scan(m, back).squared_distance);
+      ++compared;
+    }
+  }
+  EXPECT_EQ(compared, 40 * 30);
+}
 }  // namespace

@@ -123,7 +123,7 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
       ws.moved[i] = q;
       spatial::NeighbourhoodCache& cache = ws.neighbourhoods[i];
       const spatial::MeshPointResult r =
-          criteria.neighbourhood_cache ? model.closest_point(q, cache, 0.25)
+          criteria.neighbourhood_cache ? model.closest_point(q, cache, criteria.neighbourhood_margin_mm)
           : criteria.candidate_grid    ? model.closest_point_near(q, cache.last_triangle)
                                        : model.closest_point(q, cache.last_triangle);
       cache.last_triangle = r.triangle;

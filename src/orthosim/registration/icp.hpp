@@ -41,13 +41,21 @@ struct IcpCriteria {
   /// accepted one is replaced by the plain point-to-point step from that pose.
   IcpStep step = IcpStep::gauss_newton;
   int anderson_depth = 5;  ///< previous steps mixed by IcpStep::anderson
-  /// Answer settled points from their remembered neighbourhood (spatial::NeighbourhoodCache,
-  /// margin 0.25 mm); exact either way, a speed switch only. Off by default: on the test femur
-  /// it measured no faster than the warm-started hierarchy search (1.59 vs 1.62 s CPU for 50
-  /// Monte-Carlo iterations × 9 starts).
-  bool neighbourhood_cache = false;
-  /// Answer through the model's candidate grid (PointMeshQuery::closest_point_near, built once
-  /// per model on first use); exact either way, a speed switch only.
+  /// Answer settled points from their remembered neighbourhood (spatial::NeighbourhoodCache);
+  /// exact either way, a speed switch only. The list a point settles in is kept while the
+  /// point travels, so the passes of the later starts, which settle at the same places, are
+  /// answered from it. On the phantom femur (40 points, 100 iterations, one thread, a study
+  /// that finds nothing built) 0.145 s against 0.20–0.21 s through the candidate grid. Slower
+  /// where the points slide along a valley for hundreds of passes, rebuilding their lists as
+  /// they go (the direct-only pattern: 0.57 against 0.41 s), where the grid's shared lists pay;
+  /// the chapter-4 study takes the same time either way (2026-12-20; docs/registration.md).
+  bool neighbourhood_cache = true;
+  /// How far beyond a settled point's distance its neighbourhood reaches (mm). 0.25 and 0.5
+  /// measured the same; 1.0 +2 %, 1.5 +7 %, 2.5 +22 % (bigger lists, few more answers).
+  double neighbourhood_margin_mm = 0.5;
+  /// Without the neighbourhood cache: answer through the model's candidate grid
+  /// (PointMeshQuery::closest_point_near, built once per model on first use) rather than the
+  /// warm-started hierarchy; exact either way, a speed switch only.
   bool candidate_grid = true;
   bool operator==(const IcpCriteria&) const = default;
 };

@@ -96,7 +96,7 @@ RegistrationTrial simulate_trial(const spatial::PointMeshQuery& surface,
   // The closest-point answers do not depend on the caches' state, to the last bit (ties go to
   // the lower slot on every path); starting every iteration from empty caches also keeps its
   // work (not only its numbers) independent of which iterations a thread ran before.
-  for (auto& c : workspace.neighbourhoods) c = spatial::NeighbourhoodCache{};
+  for (auto& c : workspace.neighbourhoods) c.clear();
   // b) Point digitisation. The gold standard is the identity, so the digitised points are
   // "camera" points that the identity maps onto the model.
   const std::vector<Eigen::Vector3d> points = digitise(surface, pattern, parameters.noise, rng);

@@ -357,33 +357,44 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, std::int
 
 MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache,
                                              double margin) const {
-  const double moved = cache.has_centre ? (p - cache.centre).norm() : std::numeric_limits<double>::infinity();
-  if (cache.radius >= 0 && moved < cache.radius) {
-    MeshPointResult best;
-    std::int32_t best_slot = -1;
-    for (const std::int32_t slot : cache.slots) {
-      const Corners& c = corners_[static_cast<std::size_t>(slot)];
-      take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), slot, best, best_slot);
-    }
-    const double d = std::sqrt(best.squared_distance);
-    // Exact when d + moved ≤ radius; used only while the list is not much larger than needed.
-    if (best_slot >= 0 && d + moved <= cache.radius && cache.radius <= d + 2.0 * margin) {
-      best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];
-      cache.last_triangle = best.triangle;
-      return best;
+  if (cache.radius >= 0) {
+    const double s = (p - cache.centre).norm();
+    if (s < cache.radius) {
+      // In order of distance from the centre: once |c − T| − s exceeds the best distance, this
+      // triangle and every later one are farther from p than the best (triangle inequality).
+      const double slack = 1e-9 * (1.0 + p.cwiseAbs().maxCoeff());
+      MeshPointResult best;
+      std::int32_t best_slot = -1;
+      double bound = std::numeric_limits<double>::infinity();
+      for (const NeighbourhoodCache::Entry& e : cache.entries) {
+        if (static_cast<double>(e.lower) - s > bound + slack) break;
+        const Corners& c = corners_[static_cast<std::size_t>(e.slot)];
+        if (take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), e.slot, best, best_slot)) {
+          bound = std::sqrt(best.squared_distance);
+        }
+      }
+      // Exact when d + s ≤ radius (with room for the rounding of d and s).
+      if (best_slot >= 0 && bound + s + slack <= cache.radius) {
+        best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];
+        cache.last_triangle = best.triangle;
+        cache.previous = p;
+        cache.has_previous = true;
+        return best;
+      }
     }
   }
+  const double moved = cache.has_previous ? (p - cache.previous).norm() : std::numeric_limits<double>::infinity();
   const MeshPointResult r = closest_point(p, cache.last_triangle);
   cache.last_triangle = r.triangle;
-  cache.centre = p;
-  cache.has_centre = true;
+  cache.previous = p;
+  cache.has_previous = true;
   // A neighbourhood pays off once the point has settled (moves less than the margin per
-  // query); while it still travels, the warm-started hierarchy search alone is cheaper.
+  // query); while it travels, the warm-started hierarchy search alone is cheaper, and the
+  // list it settled in before is kept for when it comes back.
   if (moved < margin) {
+    cache.centre = p;
     cache.radius = std::sqrt(r.squared_distance) + margin;
-    collect(p, cache.radius * cache.radius, cache.slots);
-  } else {
-    cache.radius = -1;
+    collect(p, cache.radius * cache.radius, cache.entries);
   }
   return r;
 }
@@ -664,8 +675,12 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
   return best;
 }
 
-void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vector<std::int32_t>& slots) const {
-  slots.clear();
+// Every triangle within sqrt(radius2) of p, sorted by distance (then slot), each distance
+// rounded down to float.
+void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
+                             std::vector<NeighbourhoodCache::Entry>& entries) const {
+  entries.clear();
+  const double radius = std::sqrt(radius2);
   std::int32_t stack[128];
   int top = 0;
   stack[top++] = 0;
@@ -674,14 +689,19 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2, std::vect
     if (box_distance2(node.lo, node.hi, p) > radius2) continue;
     if (node.count > 0) {
       for (std::int32_t s = node.first; s < node.first + node.count; ++s) {
+        if (farther_than(bounds_[static_cast<std::size_t>(s)], p, radius, radius2)) continue;
         const Corners& c = corners_[static_cast<std::size_t>(s)];
-        if (geometry::closest_point_on_triangle(p, c.a, c.b, c.c).squared_distance <= radius2) slots.push_back(s);
+        const double d2 = geometry::closest_point_on_triangle(p, c.a, c.b, c.c).squared_distance;
+        if (d2 <= radius2) entries.push_back({float_below(std::sqrt(d2)), s});
       }
       continue;
     }
     stack[top++] = node.first;
     stack[top++] = node.first + 1;
   }
+  std::sort(entries.begin(), entries.end(), [](const NeighbourhoodCache::Entry& x, const NeighbourhoodCache::Entry& y) {
+    return x.lower < y.lower || (x.lower == y.lower && x.slot < y.slot);
+  });
 }
 
 [[gnu::flatten]] MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult best,

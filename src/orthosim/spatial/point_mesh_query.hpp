@@ -44,17 +44,32 @@ struct MeshPointResult {
 };
 
 /// A neighbourhood remembered between nearby queries (ICP's points move little between
-/// iterations): every triangle within `radius` of `centre`. For a new query q at distance s
-/// from the centre, the closest candidate at distance d is the exact answer whenever
-/// d + s ≤ radius — any closer triangle would lie within d + s of the centre, hence be listed.
-/// Otherwise the hierarchy is searched (warm-started from the last triangle) and, once the
-/// point has settled, the neighbourhood rebuilt around q.
+/// iterations, and the starts of one trial settle at the same places): every triangle within
+/// `radius` of `centre`. For a new query q at distance s from the centre, the closest
+/// candidate at distance d is the exact answer whenever d + s ≤ radius — any closer triangle
+/// would lie within d + s of the centre, hence be listed. Otherwise the hierarchy is searched
+/// (warm-started from the last triangle) and, when the point has settled (moved less than the
+/// margin since the previous query), the neighbourhood is rebuilt around q. A point passing
+/// through (the first pass of a perturbed start) leaves the list where it is, for the passes
+/// that come back to it.
 struct NeighbourhoodCache {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   double radius = -1;  ///< < 0: no list
-  bool has_centre = false;  ///< `centre` holds the previous query point
-  std::vector<std::int32_t> slots;
+  Eigen::Vector3d previous = Eigen::Vector3d::Zero();  ///< the previous query point
+  bool has_previous = false;
+  struct Entry {
+    float lower;         ///< distance from `centre` to the triangle, rounded down
+    std::int32_t slot;
+  };
+  std::vector<Entry> entries;  ///< sorted by `lower` (then slot)
   std::int32_t last_triangle = -1;
+  /// Forgets everything (keeping the list's storage).
+  void clear() {
+    radius = -1;
+    has_previous = false;
+    entries.clear();
+    last_triangle = -1;
+  }
 };
 
 struct PointMeshQueryOptions {
@@ -169,7 +184,7 @@ class PointMeshQuery {
   void build(std::vector<std::int32_t>& order, const std::vector<Eigen::Vector3d>& centroids,
              int leaf_size);
   MeshPointResult search(const Eigen::Vector3d& p, MeshPointResult best, std::int32_t skip_slot) const;
-  void collect(const Eigen::Vector3d& p, double radius2, std::vector<std::int32_t>& slots) const;
+  void collect(const Eigen::Vector3d& p, double radius2, std::vector<NeighbourhoodCache::Entry>& entries) const;
   struct Grid;
   struct GridState;
   const Grid& grid() const;
