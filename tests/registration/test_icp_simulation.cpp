@@ -305,6 +305,43 @@ TEST(Simulation, CandidateGridGivesTheSameRegistrations) {
   }
 }
 
+TEST(Icp, SlidingPointsLeaveTheirNeighbourhoodsForTheGrid) {
+  // Point-to-point steps from a 3 mm / 4° offset: the points creep towards the minimum in
+  // small steps and keep leaving the neighbourhoods they settle in. Each stops rebuilding
+  // after IcpCriteria::neighbourhood_rebuilds lists and goes on through the grid; the answers
+  // are the hierarchy's, to the bit, either way.
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto pattern = cap_pattern(q, 40);
+  const Eigen::Isometry3d start = rotation_about_axis(Vector3d(0.3, -0.2, 1.0).normalized(), deg_to_rad(4.0), Vector3d::Zero()) *
+                                  Eigen::Translation3d(2.0, -1.5, 1.0);
+  IcpCriteria c;
+  c.step = IcpStep::point_to_point;
+  c.neighbourhood_cache = false;
+  c.candidate_grid = false;
+  const IcpResult plain = icp(q, pattern, start, c);
+  ASSERT_GT(plain.iterations, 10);
+  auto most_rebuilds = [](const IcpWorkspace& ws) {
+    int most = 0;
+    for (const auto& n : ws.neighbourhoods) most = std::max(most, n.rebuilds);
+    return most;
+  };
+  c.neighbourhood_cache = true;
+  c.candidate_grid = true;
+  for (int limit : {2, 1000}) {
+    c.neighbourhood_rebuilds = limit;
+    IcpWorkspace ws;
+    const IcpResult r = icp(q, pattern, start, c, ws);
+    EXPECT_EQ(r.iterations, plain.iterations) << limit;
+    EXPECT_EQ(r.rms, plain.rms) << limit;
+    EXPECT_EQ(r.transformation.matrix(), plain.transformation.matrix()) << limit;
+    if (limit == 2) {
+      EXPECT_EQ(most_rebuilds(ws), 2);  // some point reached the limit, none went past it
+    } else {
+      EXPECT_GT(most_rebuilds(ws), 2);  // without the limit they do rebuild more often
+    }
+  }
+}
+
 TEST(Icp, CandidateGridMatchesTheHierarchyIterationByIteration) {
   // One registration with the iteration limit 1, 2, ... : the pose after every iteration agrees.
   const spatial::PointMeshQuery q(sphere_mesh());

@@ -122,10 +122,13 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
       const Eigen::Vector3d q = t * points[i];
       ws.moved[i] = q;
       spatial::NeighbourhoodCache& cache = ws.neighbourhoods[i];
+      // A point that keeps rebuilding its neighbourhood slides rather than comes back: the
+      // grid's lists, shared by every point and trial, answer it better from then on.
+      const bool through_cache = criteria.neighbourhood_cache && cache.rebuilds < criteria.neighbourhood_rebuilds;
       const spatial::MeshPointResult r =
-          criteria.neighbourhood_cache ? model.closest_point(q, cache, criteria.neighbourhood_margin_mm)
-          : criteria.candidate_grid    ? model.closest_point_near(q, cache.last_triangle)
-                                       : model.closest_point(q, cache.last_triangle);
+          through_cache             ? model.closest_point(q, cache, criteria.neighbourhood_margin_mm)
+          : criteria.candidate_grid ? model.closest_point_near(q, cache.last_triangle)
+                                    : model.closest_point(q, cache.last_triangle);
       cache.last_triangle = r.triangle;
       ws.closest[i] = r.point;
       e2 += r.squared_distance;

@@ -45,16 +45,21 @@ struct IcpCriteria {
   /// exact either way, a speed switch only. The list a point settles in is kept while the
   /// point travels, so the passes of the later starts, which settle at the same places, are
   /// answered from it. On the phantom femur (40 points, 100 iterations, one thread, a study
-  /// that finds nothing built) 0.145 s against 0.20–0.21 s through the candidate grid. Slower
-  /// where the points slide along a valley for hundreds of passes, rebuilding their lists as
-  /// they go (the direct-only pattern: 0.57 against 0.41 s), where the grid's shared lists pay;
-  /// the chapter-4 study takes the same time either way (2026-12-20; docs/registration.md).
+  /// that finds nothing built) 0.145 s against 0.20–0.21 s through the candidate grid alone
+  /// (2026-12-20; docs/registration.md).
   bool neighbourhood_cache = true;
   /// How far beyond a settled point's distance its neighbourhood reaches (mm). 0.25 and 0.5
   /// measured the same; 1.0 +2 %, 1.5 +7 %, 2.5 +22 % (bigger lists, few more answers).
   double neighbourhood_margin_mm = 0.5;
-  /// Without the neighbourhood cache: answer through the model's candidate grid
-  /// (PointMeshQuery::closest_point_near, built once per model on first use) rather than the
+  /// A point that has built its neighbourhood this many times since its cache was last
+  /// cleared (once per Monte-Carlo trial) slides along the surface rather than coming back:
+  /// its later queries go through the candidate grid (or the hierarchy without it). Where
+  /// points slide for hundreds of passes (the direct-only pattern) a study took 0.57 s with
+  /// no such limit, 0.44 s with 2, 0.41 s through the grid alone; with all three regions 2
+  /// costs nothing (a point builds about one list per trial).
+  int neighbourhood_rebuilds = 2;
+  /// Answer through the model's candidate grid (PointMeshQuery::closest_point_near, built once
+  /// per model on first use) where the neighbourhood cache does not, rather than through the
   /// warm-started hierarchy; exact either way, a speed switch only.
   bool candidate_grid = true;
   bool operator==(const IcpCriteria&) const = default;

@@ -211,7 +211,7 @@ SimulationSummary run_simulation(const spatial::PointMeshQuery& surface,
 
   // Make the candidate grid's frame (if ICP uses it) before the loop rather than inside it;
   // the cells' lists fill in as the iterations visit them.
-  if (p.criteria.candidate_grid && !p.criteria.neighbourhood_cache) surface.prepare_grid();
+  if (p.criteria.candidate_grid) surface.prepare_grid();
   std::vector<RegistrationTrial> trials(static_cast<std::size_t>(p.monte_carlo));
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, trials.size()),
                     [&](const tbb::blocked_range<std::size_t>& range) {

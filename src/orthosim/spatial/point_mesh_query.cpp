@@ -395,6 +395,7 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, Neighbou
     cache.centre = p;
     cache.radius = std::sqrt(r.squared_distance) + margin;
     collect(p, cache.radius * cache.radius, cache.entries);
+    ++cache.rebuilds;
   }
   return r;
 }

@@ -63,9 +63,11 @@ struct NeighbourhoodCache {
   };
   std::vector<Entry> entries;  ///< sorted by `lower` (then slot)
   std::int32_t last_triangle = -1;
+  int rebuilds = 0;  ///< lists built since the last clear()
   /// Forgets everything (keeping the list's storage).
   void clear() {
     radius = -1;
+    rebuilds = 0;
     has_previous = false;
     entries.clear();
     last_triangle = -1;
