@@ -219,4 +219,28 @@ TEST(PointMeshQuery, NeighbourhoodCacheKeepsItsListWhileThePointTravels) {
   }
   EXPECT_EQ(compared, 40 * 30);
 }
+
+TEST(PointMeshQuery, NeighbourhoodCacheKeepsNoListFarFromTheSurface) {
+  // Settled 15 mm off a finely tessellated sphere of 25 mm, the list would be a shell of about
+  // 200 triangles: none is kept, and the answers are still the hierarchy's.
+  const auto m = orthosim::test::make_bumpy_sphere(25.0, 256, 192);
+  const PointMeshQuery q(m);
+  orthosim::spatial::NeighbourhoodCache cache;
+  const Vector3d far(40.0, 0.0, 0.0);  // on the equator, away from the poles' slivers
+  for (int i = 0; i < 4; ++i) {
+    const Vector3d p = far + Vector3d(0, 1e-3 * i, 0);
+    EXPECT_EQ(q.closest_point(p, cache, 0.5).squared_distance, q.closest_point(p).squared_distance);
+  }
+  EXPECT_LT(cache.radius, 0.0);
+  EXPECT_TRUE(cache.entries.empty());
+  // Near the surface the same cache keeps a short list.
+  const Vector3d near(25.3, 0.0, 0.0);
+  for (int i = 0; i < 3; ++i) {
+    const Vector3d p = near + Vector3d(0, 1e-3 * i, 0);
+    EXPECT_EQ(q.closest_point(p, cache, 0.5).squared_distance, q.closest_point(p).squared_distance);
+  }
+  EXPECT_GE(cache.radius, 0.0);
+  EXPECT_FALSE(cache.entries.empty());
+  EXPECT_LE(cache.entries.size(), orthosim::spatial::NeighbourhoodCache::kMaxEntries);
+}
 }  // namespace

@@ -396,6 +396,12 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, Neighbou
     cache.radius = std::sqrt(r.squared_distance) + margin;
     collect(p, cache.radius * cache.radius, cache.entries);
     ++cache.rebuilds;
+    // A point that settles far off the surface would get a shell of hundreds of triangles,
+    // nearly all of which every later query would test: the hierarchy answers it better.
+    if (cache.entries.size() > NeighbourhoodCache::kMaxEntries) {
+      cache.radius = -1;
+      cache.entries.clear();
+    }
   }
   return r;
 }

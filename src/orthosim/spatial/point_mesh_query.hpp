@@ -62,6 +62,8 @@ struct NeighbourhoodCache {
     std::int32_t slot;
   };
   std::vector<Entry> entries;  ///< sorted by `lower` (then slot)
+  /// A list longer than this is not kept (ICP's settled points list ≈ 12 on the phantom femur).
+  static constexpr std::size_t kMaxEntries = 64;
   std::int32_t last_triangle = -1;
   int rebuilds = 0;  ///< lists built since the last clear()
   /// Forgets everything (keeping the list's storage).
