@@ -112,6 +112,40 @@ TEST(PointMeshQuery, BoundsStayExactFarFromTheOrigin) {
   }
 }
 
+// The search bounds children and slots in single precision, grown by a margin that must cover
+// every rounding (WideNode). Points at the corners, edge midpoints and centroids of triangles
+// and 1e-7 to 1e-2 mm off them, where a neighbour is as close or only ulps farther, must get the
+// linear scan's distance to the bit; and so must points on either side of the distance from
+// the box centre beyond which the search goes back to double precision, 2·(E + 10) mm (∞-norm,
+// E the half diagonal).
+TEST(PointMeshQuery, SinglePrecisionBoundsStayExactAtEdgesAndAtTheirReach) {
+  const auto m = orthosim::test::make_bumpy_sphere(25.0, 48, 30, Vector3d(40.0, -25.0, 310.0));
+  const PointMeshQuery q(m);
+  for (std::size_t t = 0; t < m.triangle_count(); t += 7) {
+    const Vector3d a = m.corner(t, 0), b = m.corner(t, 1), c = m.corner(t, 2);
+    const Vector3d n = (b - a).cross(c - a).normalized();
+    for (const Vector3d& x : {a, b, c, Vector3d((a + b) / 2), Vector3d((b + c) / 2), Vector3d((a + b + c) / 3)}) {
+      for (double off : {0.0, 1e-7, -1e-7, 1e-4, -1e-4, 1e-2, -1e-2}) {
+        const Vector3d p = x + off * n;
+        EXPECT_EQ(q.closest_point(p).squared_distance, linear_scan(m, p).squared_distance) << t << " " << off;
+      }
+    }
+  }
+  Vector3d lo = m.vertices.front(), hi = lo;
+  for (const auto& v : m.vertices) {
+    lo = lo.cwiseMin(v);
+    hi = hi.cwiseMax(v);
+  }
+  const Vector3d centre = (lo + hi) / 2;
+  const double reach = 2.0 * ((hi - lo).norm() / 2 + 10.0);
+  for (double f : {0.5, 0.999, 1.001, 2.0}) {
+    for (const Vector3d& dir : {Vector3d(1, 0, 0), Vector3d(0, -1, 0), Vector3d(0, 0.6, 1), Vector3d(1, 1, 1)}) {
+      const Vector3d p = centre + f * reach * dir / dir.cwiseAbs().maxCoeff();
+      EXPECT_EQ(q.closest_point(p).squared_distance, linear_scan(m, p).squared_distance) << f;
+    }
+  }
+}
+
 TEST(PointMeshQuery, HintsDoNotChangeTheAnswer) {
   const auto m = orthosim::test::make_bumpy_sphere(25.0, 40, 24);
   const PointMeshQuery q(m);

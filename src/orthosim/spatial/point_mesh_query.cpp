@@ -12,6 +12,7 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+#include <cstring>
 
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/float_rounding.hpp"
@@ -203,6 +204,17 @@ PointMeshQuery::PointMeshQuery(const mesh::TriangleMesh& mesh, std::span<const s
     nodes_[i].coin = coin_of(&corners_[static_cast<std::size_t>(range_begin[i])],
                               static_cast<std::size_t>(range_end[i] - range_begin[i]), slack);
   }
+  // The wide nodes' single-precision bounds, relative to the box centre. A query within the
+  // reach below (∞-norm) is at most |v| ≤ 2√3·(E + 10) + E < 4.5·(E + 10) from any coin
+  // centre or box (E the half diagonal), and every rounding of the bound's arithmetic (p, s
+  // and n rounded to float, about 20 products and sums) stays below 20·2⁻²⁴·|v| ≈ 1.2e-6·|v|.
+  // The margin, 5e-5·(E + 10) ≥ 1.1e-5·|v|, covers that nine times over (the tests pass with a
+  // hundredth of it) and is far below any distance that matters: 5 µm on the phantom femur's
+  // region of interest. Queries beyond the reach (ICP far off the bone) use the double nodes.
+  wide_origin_ = 0.5 * (lo + hi);
+  const double half_diagonal = 0.5 * (hi - lo).norm();
+  wide_reach_ = 2.0 * (half_diagonal + 10.0);
+  build_wide(5e-5 * (half_diagonal + 10.0));
 }
 
 // The coin around a run of triangles: centre = their area-weighted centroid (the plain mean
@@ -334,6 +346,129 @@ void PointMeshQuery::build(std::vector<std::int32_t>& order, const std::vector<E
     nodes_[static_cast<std::size_t>(task.node)] = node;
     tasks.push_back({left + 1, mid, task.end});
     tasks.push_back({left, task.begin, mid});
+  }
+}
+
+#if defined(__SSE2__)
+namespace {
+// The single-precision coin bound, squared, of four lanes (see WideNode and SlotQuad).
+inline __m128 coin_lanes2(const float (&s)[3][4], const float (&n)[3][4], const float* r, const float* t, __m128 px,
+                          __m128 py, __m128 pz) {
+  const __m128 zero = _mm_setzero_ps();
+  const __m128 vx = _mm_sub_ps(px, _mm_load_ps(s[0]));
+  const __m128 vy = _mm_sub_ps(py, _mm_load_ps(s[1]));
+  const __m128 vz = _mm_sub_ps(pz, _mm_load_ps(s[2]));
+  const __m128 nx = _mm_load_ps(n[0]), ny = _mm_load_ps(n[1]), nz = _mm_load_ps(n[2]);
+  const __m128 alpha = _mm_add_ps(_mm_add_ps(_mm_mul_ps(vx, nx), _mm_mul_ps(vy, ny)), _mm_mul_ps(vz, nz));
+  const __m128 face = _mm_max_ps(_mm_sub_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), alpha), _mm_load_ps(t)), zero);
+  // The rim distance from v − αn directly (v² − α² would cancel for a point over the coin).
+  const __m128 wx = _mm_sub_ps(vx, _mm_mul_ps(alpha, nx));
+  const __m128 wy = _mm_sub_ps(vy, _mm_mul_ps(alpha, ny));
+  const __m128 wz = _mm_sub_ps(vz, _mm_mul_ps(alpha, nz));
+  const __m128 w2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(wx, wx), _mm_mul_ps(wy, wy)), _mm_mul_ps(wz, wz));
+  const __m128 rim = _mm_max_ps(_mm_sub_ps(_mm_sqrt_ps(w2), _mm_load_ps(r)), zero);
+  return _mm_add_ps(_mm_mul_ps(face, face), _mm_mul_ps(rim, rim));
+}
+// The single-precision box bound, squared, of a wide node's four lanes.
+template <class Wide>
+inline __m128 box_lanes2(const Wide& w, __m128 px, __m128 py, __m128 pz) {
+  const __m128 zero = _mm_setzero_ps();
+  auto gap = [&](int a, __m128 pa) {
+    const __m128 below = _mm_sub_ps(_mm_load_ps(w.lo[a]), pa);
+    const __m128 above = _mm_sub_ps(pa, _mm_load_ps(w.hi[a]));
+    return _mm_max_ps(_mm_max_ps(below, above), zero);
+  };
+  const __m128 gx = gap(0, px), gy = gap(1, py), gz = gap(2, pz);
+  return _mm_add_ps(_mm_add_ps(_mm_mul_ps(gx, gx), _mm_mul_ps(gy, gy)), _mm_mul_ps(gz, gz));
+}
+}  // namespace
+#endif
+
+void PointMeshQuery::build_wide(double margin) {
+  // Triangles under each binary node, to open the biggest child first.
+  std::vector<std::int32_t> size(nodes_.size(), 0);
+  for (std::size_t i = nodes_.size(); i-- > 0;) {
+    const Node& node = nodes_[i];
+    size[i] = node.count > 0 ? node.count
+                             : size[static_cast<std::size_t>(node.first)] + size[static_cast<std::size_t>(node.first) + 1];
+  }
+  wide_.clear();
+  wide_.reserve(nodes_.size() / 2 + 1);
+  struct Task {
+    std::int32_t wide;
+    std::int32_t binary;  ///< the binary node whose descendants fill it
+    bool itself;          ///< the root: start from the node itself, not from its children
+  };
+  std::vector<Task> tasks{{0, 0, true}};
+  wide_.emplace_back();
+  while (!tasks.empty()) {
+    const Task task = tasks.back();
+    tasks.pop_back();
+    const Node& b = nodes_[static_cast<std::size_t>(task.binary)];
+    std::vector<std::int32_t> lanes;
+    if (task.itself) {
+      lanes.push_back(task.binary);
+    } else {
+      lanes.push_back(b.first);
+      lanes.push_back(b.first + 1);
+    }
+    // Up to four lanes: open the inner lane with the most triangles (two levels at a time on
+    // a balanced tree).
+    while (lanes.size() < 4) {
+      int widest = -1;
+      for (std::size_t k = 0; k < lanes.size(); ++k) {
+        const std::size_t c = static_cast<std::size_t>(lanes[k]);
+        if (nodes_[c].count == 0 && (widest < 0 || size[c] > size[static_cast<std::size_t>(lanes[static_cast<std::size_t>(widest)])])) {
+          widest = static_cast<int>(k);
+        }
+      }
+      if (widest < 0) break;
+      const std::int32_t c = lanes[static_cast<std::size_t>(widest)];
+      lanes[static_cast<std::size_t>(widest)] = nodes_[static_cast<std::size_t>(c)].first;
+      lanes.push_back(nodes_[static_cast<std::size_t>(c)].first + 1);
+    }
+    WideNode w;
+    std::memset(&w, 0, sizeof w);
+    for (int k = 0; k < 4; ++k) {
+      w.count[k] = -1;
+      for (int a = 0; a < 3; ++a) {
+        w.lo[a][k] = std::numeric_limits<float>::max();
+        w.hi[a][k] = -std::numeric_limits<float>::max();
+      }
+    }
+    for (std::size_t k = 0; k < lanes.size(); ++k) {
+      const Node& c = nodes_[static_cast<std::size_t>(lanes[k])];
+      for (int a = 0; a < 3; ++a) {
+        w.lo[a][k] = float_below(c.lo[a] - wide_origin_[a] - margin);
+        w.hi[a][k] = float_above(c.hi[a] - wide_origin_[a] + margin);
+        w.s[a][k] = static_cast<float>(c.coin.s[a] - wide_origin_[a]);
+        w.n[a][k] = static_cast<float>(c.coin.n[a]);
+      }
+      w.r[k] = float_above(c.coin.r + margin);
+      w.t[k] = float_above(c.coin.t + margin);
+      if (c.count > 0) {
+        w.first[k] = c.first;
+        w.count[k] = c.count;
+      } else {
+        w.first[k] = static_cast<std::int32_t>(wide_.size());
+        w.count[k] = 0;
+        tasks.push_back({w.first[k], lanes[k], false});
+        wide_.emplace_back();
+      }
+    }
+    wide_[static_cast<std::size_t>(task.wide)] = w;
+  }
+  quads_.assign((bounds_.size() + 3) / 4, SlotQuad{});
+  for (std::size_t slot = 0; slot < bounds_.size(); ++slot) {
+    SlotQuad& q = quads_[slot / 4];
+    const std::size_t k = slot % 4;
+    const SlotBound& b = bounds_[slot];
+    for (int a = 0; a < 3; ++a) {
+      q.s[a][k] = static_cast<float>(b.s[a] - wide_origin_[a]);
+      q.n[a][k] = static_cast<float>(b.n[a]);
+    }
+    q.r[k] = float_above(b.r + margin);
+    q.t[k] = float_above(b.t + margin);
   }
 }
 
@@ -687,6 +822,52 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
 void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
                              std::vector<NeighbourhoodCache::Entry>& entries) const {
   entries.clear();
+#if defined(__SSE2__)
+  const Eigen::Vector3d q = p - wide_origin_;
+  if (q.cwiseAbs().maxCoeff() <= wide_reach_) {
+    // Through the wide nodes: a child or slot whose single-precision bound exceeds the radius
+    // holds no triangle within it (see WideNode).
+    const __m128 px = _mm_set1_ps(static_cast<float>(q.x()));
+    const __m128 py = _mm_set1_ps(static_cast<float>(q.y()));
+    const __m128 pz = _mm_set1_ps(static_cast<float>(q.z()));
+    const __m128 reach2 = _mm_set1_ps(float_above(radius2));
+    std::int32_t stack[256];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+      const WideNode& w = wide_[static_cast<std::size_t>(stack[--top])];
+      const __m128 lb2 = _mm_max_ps(box_lanes2(w, px, py, pz), coin_lanes2(w.s, w.n, w.r, w.t, px, py, pz));
+      const __m128i present = _mm_cmpgt_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(w.count)), _mm_set1_epi32(-1));
+      int mask = _mm_movemask_ps(_mm_and_ps(_mm_cmple_ps(lb2, reach2), _mm_castsi128_ps(present)));
+      while (mask != 0) {
+        const int k = __builtin_ctz(static_cast<unsigned>(mask));
+        mask &= mask - 1;
+        if (w.count[k] == 0) {
+          stack[top++] = w.first[k];
+          continue;
+        }
+        const std::int32_t first = w.first[k], end = w.first[k] + w.count[k];
+        for (std::int32_t quad = first / 4; quad * 4 < end; ++quad) {
+          const SlotQuad& b = quads_[static_cast<std::size_t>(quad)];
+          int slots = _mm_movemask_ps(_mm_cmple_ps(coin_lanes2(b.s, b.n, b.r, b.t, px, py, pz), reach2));
+          while (slots != 0) {
+            const int j = __builtin_ctz(static_cast<unsigned>(slots));
+            slots &= slots - 1;
+            const std::int32_t slot = quad * 4 + j;
+            if (slot < first || slot >= end) continue;
+            const Corners& c = corners_[static_cast<std::size_t>(slot)];
+            const double d2 = geometry::closest_point_on_triangle(p, c.a, c.b, c.c).squared_distance;
+            if (d2 <= radius2) entries.push_back({float_below(std::sqrt(d2)), slot});
+          }
+        }
+      }
+    }
+    std::sort(entries.begin(), entries.end(), [](const NeighbourhoodCache::Entry& x, const NeighbourhoodCache::Entry& y) {
+      return x.lower < y.lower || (x.lower == y.lower && x.slot < y.slot);
+    });
+    return;
+  }
+#endif
   const double radius = std::sqrt(radius2);
   std::int32_t stack[128];
   int top = 0;
@@ -712,14 +893,164 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
 }
 
 [[gnu::flatten]] MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult best,
-                                       std::int32_t skip_slot) const {
+                                                       std::int32_t skip_slot) const {
+  std::int32_t best_slot = skip_slot;
+  if (!search_wide(p, best, best_slot, skip_slot)) search_binary(p, best, best_slot, skip_slot);
+  if (best_slot >= 0) best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];
+  return best;
+}
+
+// A leaf's slots in double precision (search_binary): first every slot's coin bound, without
+// branches, keeping the slots it does not rule out against the best so far; then, in slot
+// order, the exact tests of those still not ruled out by the best as it tightens. Each slot is
+// thus judged by its coin against the same best as in a test-as-you-go loop, without a
+// mispredicted branch per slot.
+inline void PointMeshQuery::scan_leaf(const Eigen::Vector3d& p, std::int32_t first, std::int32_t count,
+                                      MeshPointResult& best, std::int32_t& best_slot, std::int32_t skip_slot) const {
+  const std::int32_t end = first + count;
+  constexpr std::int32_t kRun = 32;
+  for (std::int32_t run = first; run < end; run += kRun) {
+    const std::int32_t run_end = std::min(run + kRun, end);
+    std::int32_t kept[kRun];
+    double kept_bound2[kRun];
+    int n_kept = 0;
+    for (std::int32_t s = run; s < run_end; ++s) {
+      const double lb2 = coin_distance2(bounds_[static_cast<std::size_t>(s)], p);
+      kept[n_kept] = s;
+      kept_bound2[n_kept] = lb2;
+      n_kept += (lb2 <= best.squared_distance) & (s != skip_slot);
+    }
+    // The exact tests read the corners (72 bytes, often two lines): ask for them all first.
+    for (int k = 0; k < n_kept; ++k) {
+      const char* c = reinterpret_cast<const char*>(&corners_[static_cast<std::size_t>(kept[k])]);
+      __builtin_prefetch(c);
+      __builtin_prefetch(c + sizeof(Corners) - 1);
+    }
+    for (int k = 0; k < n_kept; ++k) {
+      if (kept_bound2[k] > best.squared_distance) continue;
+      const std::int32_t s = kept[k];
+      const Corners& c = corners_[static_cast<std::size_t>(s)];
+      take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), s, best, best_slot);
+    }
+  }
+}
+
+#if defined(__SSE2__)
+inline void PointMeshQuery::scan_leaf_wide(const Eigen::Vector3d& p, const float* q, std::int32_t first,
+                                           std::int32_t count, MeshPointResult& best, std::int32_t& best_slot,
+                                           std::int32_t skip_slot) const {
+  const __m128 px = _mm_set1_ps(q[0]), py = _mm_set1_ps(q[1]), pz = _mm_set1_ps(q[2]);
+  const std::int32_t end = first + count;
+  constexpr int kMax = 64;
+  std::int32_t kept[kMax + 4];
+  float kept_bound2[kMax + 4];
+  int n_kept = 0;
+  const __m128 best2 = _mm_set1_ps(float_above(best.squared_distance));
+  for (std::int32_t quad = first / 4; quad * 4 < end; ++quad) {
+    const SlotQuad& b = quads_[static_cast<std::size_t>(quad)];
+    const __m128 lb2 = coin_lanes2(b.s, b.n, b.r, b.t, px, py, pz);
+    int mask = _mm_movemask_ps(_mm_cmple_ps(lb2, best2));
+    alignas(16) float lb[4];
+    _mm_store_ps(lb, lb2);
+    for (int k = 0; k < 4; ++k) {
+      const std::int32_t slot = quad * 4 + k;
+      kept[n_kept] = slot;
+      kept_bound2[n_kept] = lb[k];
+      n_kept += ((mask >> k) & 1) & (slot >= first) & (slot < end) & (slot != skip_slot);
+    }
+    if (n_kept >= kMax) {
+      // A leaf bigger than the buffer (leaf_size > 60): test what is kept so far.
+      for (int k = 0; k < n_kept; ++k) {
+        if (static_cast<double>(kept_bound2[k]) > best.squared_distance) continue;
+        const Corners& c = corners_[static_cast<std::size_t>(kept[k])];
+        take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), kept[k], best, best_slot);
+      }
+      n_kept = 0;
+    }
+  }
+  for (int k = 0; k < n_kept; ++k) {
+    const char* c = reinterpret_cast<const char*>(&corners_[static_cast<std::size_t>(kept[k])]);
+    __builtin_prefetch(c);
+    __builtin_prefetch(c + sizeof(Corners) - 1);
+  }
+  for (int k = 0; k < n_kept; ++k) {
+    if (static_cast<double>(kept_bound2[k]) > best.squared_distance) continue;
+    const Corners& c = corners_[static_cast<std::size_t>(kept[k])];
+    take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), kept[k], best, best_slot);
+  }
+}
+#endif
+
+bool PointMeshQuery::search_wide(const Eigen::Vector3d& p, MeshPointResult& best, std::int32_t& best_slot,
+                                 std::int32_t skip_slot) const {
+#if defined(__SSE2__)
+  const Eigen::Vector3d q = p - wide_origin_;
+  if (!(q.cwiseAbs().maxCoeff() <= wide_reach_)) return false;  // also false for NaN
+  const float qf[3] = {static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z())};
+  const __m128 px = _mm_set1_ps(qf[0]), py = _mm_set1_ps(qf[1]), pz = _mm_set1_ps(qf[2]);
+  struct Entry {
+    std::int32_t first, count;
+    float lb2;
+  };
+  Entry stack[256];  // ≤ 3 per level of a tree of depth < 64
+  int top = 0;
+  stack[top++] = {0, 0, 0.0f};
+  float best2 = float_above(best.squared_distance);
+  while (top > 0) {
+    const Entry e = stack[--top];
+    // Strictly: a child at exactly the best distance may hold an equally close triangle of a
+    // lower slot, which wins the tie.
+    if (e.lb2 > best2) continue;
+    if (e.count > 0) {
+      scan_leaf_wide(p, qf, e.first, e.count, best, best_slot, skip_slot);
+      best2 = float_above(best.squared_distance);
+      continue;
+    }
+    const WideNode& w = wide_[static_cast<std::size_t>(e.first)];
+    const __m128 lb2 = _mm_max_ps(box_lanes2(w, px, py, pz), coin_lanes2(w.s, w.n, w.r, w.t, px, py, pz));
+    const __m128i present = _mm_cmpgt_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(w.count)), _mm_set1_epi32(-1));
+    int mask = _mm_movemask_ps(_mm_and_ps(_mm_cmple_ps(lb2, _mm_set1_ps(best2)), _mm_castsi128_ps(present)));
+    if (mask == 0) continue;
+    alignas(16) float lb[4];
+    _mm_store_ps(lb, lb2);
+    // Push the kept children farthest first, so that the nearest is searched next and
+    // tightens the bound.
+    const int base = top;
+    while (mask != 0) {
+      const int k = __builtin_ctz(static_cast<unsigned>(mask));
+      mask &= mask - 1;
+      const Entry x{w.first[k], w.count[k], lb[k]};
+      int j = top++;
+      while (j > base && stack[j - 1].lb2 < x.lb2) {
+        stack[j] = stack[j - 1];
+        --j;
+      }
+      stack[j] = x;
+      if (x.count == 0) {
+        const char* next = reinterpret_cast<const char*>(&wide_[static_cast<std::size_t>(x.first)]);
+        __builtin_prefetch(next);
+        __builtin_prefetch(next + 64);
+        __builtin_prefetch(next + 128);
+        __builtin_prefetch(next + 192);
+      }
+    }
+  }
+  return true;
+#else
+  (void)p, (void)best, (void)best_slot, (void)skip_slot;
+  return false;
+#endif
+}
+
+// The double-precision descent of the binary nodes, for queries beyond the wide nodes' reach.
+inline void PointMeshQuery::search_binary(const Eigen::Vector3d& p, MeshPointResult& best, std::int32_t& best_slot,
+                                          std::int32_t skip_slot) const {
   struct Entry {
     std::int32_t node;
     double d2;
   };
   Entry stack[128];  // depth ≤ log2(n) + 1 with median splits; 128 is far beyond any mesh
   int top = 0;
-  std::int32_t best_slot = skip_slot;
   stack[top++] = {0, box_distance2(nodes_[0].lo, nodes_[0].hi, p)};
   while (top > 0) {
     const Entry e = stack[--top];
@@ -729,35 +1060,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
     const Node& node = nodes_[static_cast<std::size_t>(e.node)];
     if (coin_distance2(node.coin, p) > best.squared_distance) continue;
     if (node.count > 0) {
-      // First every slot's coin bound, without branches, keeping the slots it does not rule
-      // out against the best so far; then, in slot order, the exact tests of those still not
-      // ruled out by the best as it tightens. Each slot is thus judged by its coin against
-      // the same best as in a test-as-you-go loop, without a mispredicted branch per slot.
-      constexpr std::int32_t kRun = 32;
-      for (std::int32_t run = node.first; run < node.first + node.count; run += kRun) {
-        const std::int32_t run_end = std::min(run + kRun, node.first + node.count);
-        std::int32_t kept[kRun];
-        double kept_bound2[kRun];
-        int n_kept = 0;
-        for (std::int32_t s = run; s < run_end; ++s) {
-          const double lb2 = coin_distance2(bounds_[static_cast<std::size_t>(s)], p);
-          kept[n_kept] = s;
-          kept_bound2[n_kept] = lb2;
-          n_kept += (lb2 <= best.squared_distance) & (s != skip_slot);
-        }
-        // The exact tests read the corners (72 bytes, often two lines): ask for them all first.
-        for (int k = 0; k < n_kept; ++k) {
-          const char* c = reinterpret_cast<const char*>(&corners_[static_cast<std::size_t>(kept[k])]);
-          __builtin_prefetch(c);
-          __builtin_prefetch(c + sizeof(Corners) - 1);
-        }
-        for (int k = 0; k < n_kept; ++k) {
-          if (kept_bound2[k] > best.squared_distance) continue;
-          const std::int32_t s = kept[k];
-          const Corners& c = corners_[static_cast<std::size_t>(s)];
-          take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), s, best, best_slot);
-        }
-      }
+      scan_leaf(p, node.first, node.count, best, best_slot, skip_slot);
       continue;
     }
     const std::int32_t l = node.first, r = node.first + 1;
@@ -779,8 +1082,6 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
     stack[top] = nearer;
     top += nearer.d2 <= best.squared_distance;
   }
-  if (best_slot >= 0) best.triangle = triangle_of_slot_[static_cast<std::size_t>(best_slot)];
-  return best;
 }
 
 }  // namespace orthosim::spatial

@@ -4,7 +4,9 @@
 // an axis-aligned box tree stored as one flat array (children adjacent, no pointers), with the
 // triangles' corners copied into leaf order so that a leaf is a contiguous run of memory; the
 // closest point on each candidate triangle is exact (geometry/closest_point_triangle.hpp, the
-// Voronoi-region method of Fig. 5-8A), not the nearest vertex.
+// Voronoi-region method of Fig. 5-8A), not the nearest vertex. The search itself runs on a
+// four-wide copy of the tree in single precision (WideNode), whose conservative bounds only
+// decide which triangles get the exact double-precision test.
 //
 // Queries are const and thread-safe; they allocate nothing.
 //
@@ -178,6 +180,30 @@ class PointMeshQuery {
     std::int32_t count;  ///< leaf: number of triangles (> 0); inner: 0
     SlotBound coin;
   };
+  /// Four nodes of the box hierarchy side by side (its levels taken two at a time), in single
+  /// precision, lane k of each array for child k: the search opens one such node and bounds
+  /// all four children at once (SSE), reading one contiguous 256-byte block instead of a
+  /// dependent load per child. The boxes and coins are the binary nodes', relative to
+  /// `wide_origin_` and grown by a margin that exceeds every rounding of the single-precision
+  /// bound for a query within `wide_reach_` of the origin, so a pruned child is strictly
+  /// farther than the best: the answers are those of the double-precision search, to the bit.
+  struct alignas(64) WideNode {
+    float lo[3][4];
+    float hi[3][4];
+    float s[3][4];  ///< coin centre
+    float n[3][4];  ///< coin normal (zero: a ball)
+    float r[4];     ///< coin radius
+    float t[4];     ///< coin half-thickness
+    std::int32_t first[4];  ///< leaf: first slot; inner: index into wide_
+    std::int32_t count[4];  ///< leaf: triangles (> 0); inner: 0; no child: −1
+  };
+  /// The coins of four consecutive slots (4k .. 4k+3) in single precision, like WideNode's.
+  struct alignas(64) SlotQuad {
+    float s[3][4];
+    float n[3][4];
+    float r[4];
+    float t[4];
+  };
   static SlotBound coin_of(const Corners* run, std::size_t count, double slack);
   static bool farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2);
   /// The coin's lower bound on the squared distance from p (its ball included), without branches.
@@ -188,6 +214,21 @@ class PointMeshQuery {
   void build(std::vector<std::int32_t>& order, const std::vector<Eigen::Vector3d>& centroids,
              int leaf_size);
   MeshPointResult search(const Eigen::Vector3d& p, MeshPointResult best, std::int32_t skip_slot) const;
+  /// search() through the wide nodes; false (best untouched) when p is beyond their reach.
+  bool search_wide(const Eigen::Vector3d& p, MeshPointResult& best, std::int32_t& best_slot,
+                   std::int32_t skip_slot) const;
+  /// Makes wide_ and quads_ from the binary nodes and slot coins, grown by `margin` (mm).
+  void build_wide(double margin);
+  /// The exact tests of one leaf's slots (first..first+count) that their single-precision
+  /// coins admit; q is p − wide_origin_ in float.
+  void scan_leaf_wide(const Eigen::Vector3d& p, const float* q, std::int32_t first, std::int32_t count,
+                      MeshPointResult& best, std::int32_t& best_slot, std::int32_t skip_slot) const;
+  /// search() through the binary nodes in double precision (queries beyond the wide reach).
+  void search_binary(const Eigen::Vector3d& p, MeshPointResult& best, std::int32_t& best_slot,
+                     std::int32_t skip_slot) const;
+  /// The exact tests of one leaf's slots (first..first+count) that their coins admit.
+  void scan_leaf(const Eigen::Vector3d& p, std::int32_t first, std::int32_t count, MeshPointResult& best,
+                 std::int32_t& best_slot, std::int32_t skip_slot) const;
   void collect(const Eigen::Vector3d& p, double radius2, std::vector<NeighbourhoodCache::Entry>& entries) const;
   struct Grid;
   struct GridState;
@@ -206,6 +247,10 @@ class PointMeshQuery {
   std::vector<SlotBound> bounds_;           ///< in slot order
   std::vector<std::int32_t> triangle_of_slot_;
   std::vector<std::int32_t> slot_of_triangle_;  ///< −1 when the triangle is not in the query
+  std::vector<WideNode> wide_;   ///< wide_[0] holds the root's children (see WideNode)
+  std::vector<SlotQuad> quads_;  ///< quads_[k] holds slots 4k .. 4k+3
+  Eigen::Vector3d wide_origin_ = Eigen::Vector3d::Zero();
+  double wide_reach_ = 0;  ///< the wide nodes answer queries with |p − origin|∞ ≤ this
 };
 
 }  // namespace orthosim::spatial
