@@ -349,6 +349,13 @@ void PointMeshQuery::build(std::vector<std::int32_t>& order, const std::vector<E
   }
 }
 
+namespace {
+// A float not below x ≥ 0 (+∞ beyond the float range), without float_above's branch, which
+// the search would take once per leaf: x·(1 + 2⁻²²) exceeds x by more than the rounding of
+// the product and of the conversion together.
+inline float float_not_below(double x) { return static_cast<float>(x * (1.0 + 0x1p-22)); }
+}  // namespace
+
 #if defined(__SSE2__)
 namespace {
 // The single-precision coin bound, squared, of four lanes (see WideNode and SlotQuad).
@@ -945,7 +952,7 @@ inline void PointMeshQuery::scan_leaf_wide(const Eigen::Vector3d& p, const float
   std::int32_t kept[kMax + 4];
   float kept_bound2[kMax + 4];
   int n_kept = 0;
-  const __m128 best2 = _mm_set1_ps(float_above(best.squared_distance));
+  const __m128 best2 = _mm_set1_ps(float_not_below(best.squared_distance));
   for (std::int32_t quad = first / 4; quad * 4 < end; ++quad) {
     const SlotQuad& b = quads_[static_cast<std::size_t>(quad)];
     const __m128 lb2 = coin_lanes2(b.s, b.n, b.r, b.t, px, py, pz);
@@ -992,10 +999,10 @@ bool PointMeshQuery::search_wide(const Eigen::Vector3d& p, MeshPointResult& best
     std::int32_t first, count;
     float lb2;
   };
-  Entry stack[256];  // ≤ 3 per level of a tree of depth < 64
+  Entry stack[260];  // ≤ 3 per level of a tree of depth < 64, and 4 written past the top
   int top = 0;
   stack[top++] = {0, 0, 0.0f};
-  float best2 = float_above(best.squared_distance);
+  float best2 = float_not_below(best.squared_distance);
   while (top > 0) {
     const Entry e = stack[--top];
     // Strictly: a child at exactly the best distance may hold an equally close triangle of a
@@ -1003,37 +1010,42 @@ bool PointMeshQuery::search_wide(const Eigen::Vector3d& p, MeshPointResult& best
     if (e.lb2 > best2) continue;
     if (e.count > 0) {
       scan_leaf_wide(p, qf, e.first, e.count, best, best_slot, skip_slot);
-      best2 = float_above(best.squared_distance);
+      best2 = float_not_below(best.squared_distance);
       continue;
     }
     const WideNode& w = wide_[static_cast<std::size_t>(e.first)];
     const __m128 lb2 = _mm_max_ps(box_lanes2(w, px, py, pz), coin_lanes2(w.s, w.n, w.r, w.t, px, py, pz));
     const __m128i present = _mm_cmpgt_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(w.count)), _mm_set1_epi32(-1));
-    int mask = _mm_movemask_ps(_mm_and_ps(_mm_cmple_ps(lb2, _mm_set1_ps(best2)), _mm_castsi128_ps(present)));
+    const __m128 kept = _mm_and_ps(_mm_cmple_ps(lb2, _mm_set1_ps(best2)), _mm_castsi128_ps(present));
+    const int mask = _mm_movemask_ps(kept);
     if (mask == 0) continue;
-    alignas(16) float lb[4];
-    _mm_store_ps(lb, lb2);
     // Push the kept children farthest first, so that the nearest is searched next and
-    // tightens the bound.
-    const int base = top;
-    while (mask != 0) {
-      const int k = __builtin_ctz(static_cast<unsigned>(mask));
-      mask &= mask - 1;
-      const Entry x{w.first[k], w.count[k], lb[k]};
-      int j = top++;
-      while (j > base && stack[j - 1].lb2 < x.lb2) {
-        stack[j] = stack[j - 1];
-        --j;
-      }
-      stack[j] = x;
-      if (x.count == 0) {
-        const char* next = reinterpret_cast<const char*>(&wide_[static_cast<std::size_t>(x.first)]);
-        __builtin_prefetch(next);
-        __builtin_prefetch(next + 64);
-        __builtin_prefetch(next + 128);
-        __builtin_prefetch(next + 192);
-      }
+    // tightens the bound, without a branch per child: a kept child's place above `top` is
+    // the number of kept children farther than it (ties to the lower lane), a dropped child
+    // (key −∞) goes above all of them, past the new top.
+    const __m128 key = _mm_or_ps(_mm_and_ps(kept, lb2), _mm_andnot_ps(kept, _mm_set1_ps(-std::numeric_limits<float>::infinity())));
+    __m128i rank = _mm_setzero_si128();
+    auto count_farther = [&](__m128 other, __m128i lower_lane) {
+      const __m128 farther = _mm_or_ps(_mm_cmpgt_ps(other, key), _mm_and_ps(_mm_cmpeq_ps(other, key), _mm_castsi128_ps(lower_lane)));
+      rank = _mm_sub_epi32(rank, _mm_castps_si128(farther));
+    };
+    // Lane k against lane k + r (mod 4), which is a lower lane when k + r ≥ 4.
+    count_farther(_mm_shuffle_ps(key, key, _MM_SHUFFLE(0, 3, 2, 1)), _mm_setr_epi32(0, 0, 0, -1));
+    count_farther(_mm_shuffle_ps(key, key, _MM_SHUFFLE(1, 0, 3, 2)), _mm_setr_epi32(0, 0, -1, -1));
+    count_farther(_mm_shuffle_ps(key, key, _MM_SHUFFLE(2, 1, 0, 3)), _mm_setr_epi32(0, -1, -1, -1));
+    alignas(16) float lb[4];
+    alignas(16) std::int32_t place[4];
+    _mm_store_ps(lb, lb2);
+    _mm_store_si128(reinterpret_cast<__m128i*>(place), rank);
+    for (int k = 0; k < 4; ++k) {
+      stack[top + place[k]] = {w.first[k], w.count[k], lb[k]};
+      // The memory the child will read: its wide node, or its leaf's first coins.
+      const char* next = w.count[k] == 0 ? reinterpret_cast<const char*>(&wide_[static_cast<std::size_t>(w.first[k])])
+                                         : reinterpret_cast<const char*>(&quads_[static_cast<std::size_t>(std::max(0, w.first[k]) / 4)]);
+      __builtin_prefetch(next);
+      __builtin_prefetch(next + 64);
     }
+    top += __builtin_popcount(static_cast<unsigned>(mask));
   }
   return true;
 #else
