@@ -526,7 +526,21 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, Neighbou
     }
   }
   const double moved = cache.has_previous ? (p - cache.previous).norm() : std::numeric_limits<double>::infinity();
-  const MeshPointResult r = closest_point(p, cache.last_triangle);
+  // Warm-started from the previous answer or, when the point keeps a list, from the triangle
+  // it settled on, whichever is closer: on the pass that comes back from a perturbed start's
+  // first (far) pass, the settled triangle is the better first bound (2 % of a study).
+  MeshPointResult start;
+  std::int32_t start_slot = -1;
+  auto consider = [&](std::int32_t slot) {
+    const Corners& c = corners_[static_cast<std::size_t>(slot)];
+    take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), slot, start, start_slot);
+  };
+  if (contains_triangle(cache.last_triangle)) consider(slot_of_triangle_[static_cast<std::size_t>(cache.last_triangle)]);
+  if (cache.radius >= 0 && !cache.entries.empty() && cache.entries.front().slot != start_slot) {
+    consider(cache.entries.front().slot);
+  }
+  if (start_slot >= 0) start.triangle = triangle_of_slot_[static_cast<std::size_t>(start_slot)];
+  const MeshPointResult r = search(p, start, start_slot);
   cache.last_triangle = r.triangle;
   cache.previous = p;
   cache.has_previous = true;
