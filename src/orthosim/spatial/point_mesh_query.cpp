@@ -497,7 +497,7 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, std::int
   return search(p, best, slot);
 }
 
-MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache,
+[[gnu::flatten]] MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache,
                                              double margin) const {
   if (cache.radius >= 0) {
     const double s = (p - cache.centre).norm();
