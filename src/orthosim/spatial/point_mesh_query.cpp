@@ -1053,9 +1053,11 @@ bool PointMeshQuery::search_wide(const Eigen::Vector3d& p, MeshPointResult& best
     _mm_store_si128(reinterpret_cast<__m128i*>(place), rank);
     for (int k = 0; k < 4; ++k) {
       stack[top + place[k]] = {w.first[k], w.count[k], lb[k]};
-      // The memory the child will read: its wide node, or its leaf's first coins.
+      // The memory a kept child will read: its wide node, or its leaf's first coins (for a
+      // dropped child, this node again, which is in the cache already).
       const char* next = w.count[k] == 0 ? reinterpret_cast<const char*>(&wide_[static_cast<std::size_t>(w.first[k])])
                                          : reinterpret_cast<const char*>(&quads_[static_cast<std::size_t>(std::max(0, w.first[k]) / 4)]);
+      next = (mask >> k) & 1 ? next : reinterpret_cast<const char*>(&w);
       __builtin_prefetch(next);
       __builtin_prefetch(next + 64);
     }
