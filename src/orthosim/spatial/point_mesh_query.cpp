@@ -989,6 +989,13 @@ inline void PointMeshQuery::scan_leaf_wide(const Eigen::Vector3d& p, const float
       n_kept = 0;
     }
   }
+  if (n_kept == 0) return;
+  // The slot of the lowest bound first (found without branches): it is usually the closest,
+  // and the best it sets rules out more of the others.
+  int first_k = 0;
+  for (int k = 1; k < n_kept; ++k) first_k = kept_bound2[k] < kept_bound2[first_k] ? k : first_k;
+  std::swap(kept[0], kept[first_k]);
+  std::swap(kept_bound2[0], kept_bound2[first_k]);
   for (int k = 0; k < n_kept; ++k) {
     const char* c = reinterpret_cast<const char*>(&corners_[static_cast<std::size_t>(kept[k])]);
     __builtin_prefetch(c);
