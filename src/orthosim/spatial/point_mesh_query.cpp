@@ -376,6 +376,12 @@ inline __m128 coin_lanes2(const float (&s)[3][4], const float (&n)[3][4], const 
   const __m128 rim = _mm_max_ps(_mm_sub_ps(_mm_sqrt_ps(w2), _mm_load_ps(r)), zero);
   return _mm_add_ps(_mm_mul_ps(face, face), _mm_mul_ps(rim, rim));
 }
+// The lanes of a wide node that hold a child (count ≥ 0), as a mask.
+template <class Wide>
+inline __m128 present_lanes(const Wide& w) {
+  const __m128i count = _mm_load_si128(reinterpret_cast<const __m128i*>(w.count));
+  return _mm_castsi128_ps(_mm_cmpgt_epi32(count, _mm_set1_epi32(-1)));
+}
 // The single-precision box bound, squared, of a wide node's four lanes.
 template <class Wide>
 inline __m128 box_lanes2(const Wide& w, __m128 px, __m128 py, __m128 pz) {
@@ -396,8 +402,8 @@ void PointMeshQuery::build_wide(double margin) {
   std::vector<std::int32_t> size(nodes_.size(), 0);
   for (std::size_t i = nodes_.size(); i-- > 0;) {
     const Node& node = nodes_[i];
-    size[i] = node.count > 0 ? node.count
-                             : size[static_cast<std::size_t>(node.first)] + size[static_cast<std::size_t>(node.first) + 1];
+    const std::size_t left = static_cast<std::size_t>(node.first);
+    size[i] = node.count > 0 ? node.count : size[left] + size[left + 1];
   }
   wide_.clear();
   wide_.reserve(nodes_.size() / 2 + 1);
@@ -423,10 +429,12 @@ void PointMeshQuery::build_wide(double margin) {
     // a balanced tree).
     while (lanes.size() < 4) {
       int widest = -1;
+      std::int32_t widest_size = 0;
       for (std::size_t k = 0; k < lanes.size(); ++k) {
         const std::size_t c = static_cast<std::size_t>(lanes[k]);
-        if (nodes_[c].count == 0 && (widest < 0 || size[c] > size[static_cast<std::size_t>(lanes[static_cast<std::size_t>(widest)])])) {
+        if (nodes_[c].count == 0 && (widest < 0 || size[c] > widest_size)) {
           widest = static_cast<int>(k);
+          widest_size = size[c];
         }
       }
       if (widest < 0) break;
@@ -498,7 +506,7 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, std::int
 }
 
 [[gnu::flatten]] MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache,
-                                             double margin) const {
+                                                               double margin) const {
   if (cache.radius >= 0) {
     const double s = (p - cache.centre).norm();
     if (s < cache.radius) {
@@ -535,7 +543,9 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, std::int
     const Corners& c = corners_[static_cast<std::size_t>(slot)];
     take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), slot, start, start_slot);
   };
-  if (contains_triangle(cache.last_triangle)) consider(slot_of_triangle_[static_cast<std::size_t>(cache.last_triangle)]);
+  if (contains_triangle(cache.last_triangle)) {
+    consider(slot_of_triangle_[static_cast<std::size_t>(cache.last_triangle)]);
+  }
   if (cache.radius >= 0 && !cache.entries.empty() && cache.entries.front().slot != start_slot) {
     consider(cache.entries.front().slot);
   }
@@ -840,6 +850,15 @@ MeshPointResult PointMeshQuery::closest_point_near(const Eigen::Vector3d& p, std
 
 // Every triangle within sqrt(radius2) of p, sorted by distance (then slot), each distance
 // rounded down to float.
+namespace {
+// A neighbourhood's order: by distance from its centre, then by slot.
+void sort_by_distance(std::vector<NeighbourhoodCache::Entry>& entries) {
+  std::sort(entries.begin(), entries.end(), [](const NeighbourhoodCache::Entry& x, const NeighbourhoodCache::Entry& y) {
+    return x.lower < y.lower || (x.lower == y.lower && x.slot < y.slot);
+  });
+}
+}  // namespace
+
 void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
                              std::vector<NeighbourhoodCache::Entry>& entries) const {
   entries.clear();
@@ -858,8 +877,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
     while (top > 0) {
       const WideNode& w = wide_[static_cast<std::size_t>(stack[--top])];
       const __m128 lb2 = _mm_max_ps(box_lanes2(w, px, py, pz), coin_lanes2(w.s, w.n, w.r, w.t, px, py, pz));
-      const __m128i present = _mm_cmpgt_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(w.count)), _mm_set1_epi32(-1));
-      int mask = _mm_movemask_ps(_mm_and_ps(_mm_cmple_ps(lb2, reach2), _mm_castsi128_ps(present)));
+      int mask = _mm_movemask_ps(_mm_and_ps(_mm_cmple_ps(lb2, reach2), present_lanes(w)));
       while (mask != 0) {
         const int k = __builtin_ctz(static_cast<unsigned>(mask));
         mask &= mask - 1;
@@ -883,9 +901,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
         }
       }
     }
-    std::sort(entries.begin(), entries.end(), [](const NeighbourhoodCache::Entry& x, const NeighbourhoodCache::Entry& y) {
-      return x.lower < y.lower || (x.lower == y.lower && x.slot < y.slot);
-    });
+    sort_by_distance(entries);
     return;
   }
 #endif
@@ -908,9 +924,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
     stack[top++] = node.first;
     stack[top++] = node.first + 1;
   }
-  std::sort(entries.begin(), entries.end(), [](const NeighbourhoodCache::Entry& x, const NeighbourhoodCache::Entry& y) {
-    return x.lower < y.lower || (x.lower == y.lower && x.slot < y.slot);
-  });
+  sort_by_distance(entries);
 }
 
 [[gnu::flatten]] MeshPointResult PointMeshQuery::search(const Eigen::Vector3d& p, MeshPointResult best,
@@ -1036,18 +1050,19 @@ bool PointMeshQuery::search_wide(const Eigen::Vector3d& p, MeshPointResult& best
     }
     const WideNode& w = wide_[static_cast<std::size_t>(e.first)];
     const __m128 lb2 = _mm_max_ps(box_lanes2(w, px, py, pz), coin_lanes2(w.s, w.n, w.r, w.t, px, py, pz));
-    const __m128i present = _mm_cmpgt_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(w.count)), _mm_set1_epi32(-1));
-    const __m128 kept = _mm_and_ps(_mm_cmple_ps(lb2, _mm_set1_ps(best2)), _mm_castsi128_ps(present));
+    const __m128 kept = _mm_and_ps(_mm_cmple_ps(lb2, _mm_set1_ps(best2)), present_lanes(w));
     const int mask = _mm_movemask_ps(kept);
     if (mask == 0) continue;
     // Push the kept children farthest first, so that the nearest is searched next and
     // tightens the bound, without a branch per child: a kept child's place above `top` is
     // the number of kept children farther than it (ties to the lower lane), a dropped child
     // (key −∞) goes above all of them, past the new top.
-    const __m128 key = _mm_or_ps(_mm_and_ps(kept, lb2), _mm_andnot_ps(kept, _mm_set1_ps(-std::numeric_limits<float>::infinity())));
+    const __m128 minus_infinity = _mm_set1_ps(-std::numeric_limits<float>::infinity());
+    const __m128 key = _mm_or_ps(_mm_and_ps(kept, lb2), _mm_andnot_ps(kept, minus_infinity));
     __m128i rank = _mm_setzero_si128();
     auto count_farther = [&](__m128 other, __m128i lower_lane) {
-      const __m128 farther = _mm_or_ps(_mm_cmpgt_ps(other, key), _mm_and_ps(_mm_cmpeq_ps(other, key), _mm_castsi128_ps(lower_lane)));
+      const __m128 tie_to_lower = _mm_and_ps(_mm_cmpeq_ps(other, key), _mm_castsi128_ps(lower_lane));
+      const __m128 farther = _mm_or_ps(_mm_cmpgt_ps(other, key), tie_to_lower);
       rank = _mm_sub_epi32(rank, _mm_castps_si128(farther));
     };
     // Lane k against lane k + r (mod 4), which is a lower lane when k + r ≥ 4.
@@ -1062,8 +1077,9 @@ bool PointMeshQuery::search_wide(const Eigen::Vector3d& p, MeshPointResult& best
       stack[top + place[k]] = {w.first[k], w.count[k], lb[k]};
       // The memory a kept child will read: its wide node, or its leaf's first coins (for a
       // dropped child, this node again, which is in the cache already).
-      const char* next = w.count[k] == 0 ? reinterpret_cast<const char*>(&wide_[static_cast<std::size_t>(w.first[k])])
-                                         : reinterpret_cast<const char*>(&quads_[static_cast<std::size_t>(std::max(0, w.first[k]) / 4)]);
+      const std::size_t child = static_cast<std::size_t>(std::max(0, w.first[k]));
+      const char* next = w.count[k] == 0 ? reinterpret_cast<const char*>(&wide_[child])
+                                         : reinterpret_cast<const char*>(&quads_[child / 4]);
       next = (mask >> k) & 1 ? next : reinterpret_cast<const char*>(&w);
       __builtin_prefetch(next);
       __builtin_prefetch(next + 64);

@@ -50,10 +50,10 @@ struct MeshPointResult {
 /// `radius` of `centre`. For a new query q at distance s from the centre, the closest
 /// candidate at distance d is the exact answer whenever d + s ≤ radius — any closer triangle
 /// would lie within d + s of the centre, hence be listed. Otherwise the hierarchy is searched
-/// (warm-started from the last triangle) and, when the point has settled (moved less than the
-/// margin since the previous query), the neighbourhood is rebuilt around q. A point passing
-/// through (the first pass of a perturbed start) leaves the list where it is, for the passes
-/// that come back to it.
+/// (warm-started from the closer of the last answer and the list's first triangle) and, when
+/// the point has settled (moved less than the margin since the previous query), the
+/// neighbourhood is rebuilt around q. A point passing through (the first pass of a perturbed
+/// start) leaves the list where it is, for the passes that come back to it.
 struct NeighbourhoodCache {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   double radius = -1;  ///< < 0: no list
