@@ -353,7 +353,12 @@ namespace {
 // A float not below x ≥ 0 (+∞ beyond the float range), without float_above's branch, which
 // the search would take once per leaf: x·(1 + 2⁻²²) exceeds x by more than the rounding of
 // the product and of the conversion together.
-inline float float_not_below(double x) { return static_cast<float>(x * (1.0 + 0x1p-22)); }
+inline float float_not_below(double x) {
+  const double y = x * (1.0 + 0x1p-22);
+  // (A double beyond the float range has no defined conversion.)
+  return y <= static_cast<double>(std::numeric_limits<float>::max()) ? static_cast<float>(y)
+                                                                     : std::numeric_limits<float>::infinity();
+}
 }  // namespace
 
 #if defined(__SSE2__)
