@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <mutex>
 #include <numeric>
 #include <optional>
@@ -12,7 +13,6 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
-#include <cstring>
 
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/float_rounding.hpp"
@@ -985,6 +985,14 @@ inline void PointMeshQuery::scan_leaf_wide(const Eigen::Vector3d& p, const float
   std::int32_t kept[kMax + 4];
   float kept_bound2[kMax + 4];
   int n_kept = 0;
+  // The exact tests of the kept slots, in order, each still admitted by the tightening best.
+  auto test_kept = [&] {
+    for (int k = 0; k < n_kept; ++k) {
+      if (static_cast<double>(kept_bound2[k]) > best.squared_distance) continue;
+      const Corners& c = corners_[static_cast<std::size_t>(kept[k])];
+      take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), kept[k], best, best_slot);
+    }
+  };
   const __m128 best2 = _mm_set1_ps(float_not_below(best.squared_distance));
   for (std::int32_t quad = first / 4; quad * 4 < end; ++quad) {
     const SlotQuad& b = quads_[static_cast<std::size_t>(quad)];
@@ -1000,11 +1008,7 @@ inline void PointMeshQuery::scan_leaf_wide(const Eigen::Vector3d& p, const float
     }
     if (n_kept >= kMax) {
       // A leaf bigger than the buffer (leaf_size > 60): test what is kept so far.
-      for (int k = 0; k < n_kept; ++k) {
-        if (static_cast<double>(kept_bound2[k]) > best.squared_distance) continue;
-        const Corners& c = corners_[static_cast<std::size_t>(kept[k])];
-        take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), kept[k], best, best_slot);
-      }
+      test_kept();
       n_kept = 0;
     }
   }
@@ -1020,11 +1024,7 @@ inline void PointMeshQuery::scan_leaf_wide(const Eigen::Vector3d& p, const float
     __builtin_prefetch(c);
     __builtin_prefetch(c + sizeof(Corners) - 1);
   }
-  for (int k = 0; k < n_kept; ++k) {
-    if (static_cast<double>(kept_bound2[k]) > best.squared_distance) continue;
-    const Corners& c = corners_[static_cast<std::size_t>(kept[k])];
-    take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), kept[k], best, best_slot);
-  }
+  test_kept();
 }
 #endif
 
