@@ -363,7 +363,7 @@ inline float float_not_below(double x) {
 
 #if defined(__SSE2__)
 namespace {
-// The single-precision coin bound, squared, of four lanes (see WideNode and SlotQuad).
+// The single-precision coin bound, squared, of four lanes (see WideNode).
 inline __m128 coin_lanes2(const float (&s)[3][4], const float (&n)[3][4], const float* r, const float* t, __m128 px,
                           __m128 py, __m128 pz) {
   const __m128 zero = _mm_setzero_ps();
@@ -398,6 +398,23 @@ inline __m128 box_lanes2(const Wide& w, __m128 px, __m128 py, __m128 pz) {
   };
   const __m128 gx = gap(0, px), gy = gap(1, py), gz = gap(2, pz);
   return _mm_add_ps(_mm_add_ps(_mm_mul_ps(gx, gx), _mm_mul_ps(gy, gy)), _mm_mul_ps(gz, gz));
+}
+// The single-precision prism bound, squared, of a SlotQuad's four lanes; `margin` is the
+// wide bounds' margin (the edge offsets carry theirs already).
+template <class Quad>
+inline __m128 prism_lanes2(const Quad& b, __m128 px, __m128 py, __m128 pz, __m128 margin) {
+  auto dot = [&](const float (&v)[3][4]) {
+    return _mm_add_ps(_mm_add_ps(_mm_mul_ps(px, _mm_load_ps(v[0])), _mm_mul_ps(py, _mm_load_ps(v[1]))),
+                      _mm_mul_ps(pz, _mm_load_ps(v[2])));
+  };
+  const __m128 zero = _mm_setzero_ps();
+  const __m128 height = _mm_andnot_ps(_mm_set1_ps(-0.0f), _mm_sub_ps(dot(b.n), _mm_load_ps(b.h)));
+  const __m128 face = _mm_max_ps(_mm_sub_ps(height, margin), zero);
+  const __m128 out0 = _mm_sub_ps(dot(b.m[0]), _mm_load_ps(b.c[0]));
+  const __m128 out1 = _mm_sub_ps(dot(b.m[1]), _mm_load_ps(b.c[1]));
+  const __m128 out2 = _mm_sub_ps(dot(b.m[2]), _mm_load_ps(b.c[2]));
+  const __m128 edge = _mm_max_ps(_mm_max_ps(out0, out1), _mm_max_ps(out2, zero));
+  return _mm_add_ps(_mm_mul_ps(face, face), _mm_mul_ps(edge, edge));
 }
 }  // namespace
 #endif
@@ -478,17 +495,42 @@ void PointMeshQuery::build_wide(double margin) {
     }
     wide_[static_cast<std::size_t>(task.wide)] = w;
   }
-  quads_.assign((bounds_.size() + 3) / 4, SlotQuad{});
-  for (std::size_t slot = 0; slot < bounds_.size(); ++slot) {
+  // The slots' prism bounds (SlotQuad). Their arithmetic is that of the coins above (p and
+  // the planes rounded to float, four dot products of three terms), so the same margin covers
+  // its rounding; n and m_i are unit and orthogonal in double and within a few 2⁻²⁴ of it in
+  // float, which changes the bound by a relative few 2⁻²⁴, far below the margin's share of it
+  // for any query within the reach. The corners lie off the plane n·x = h by the rounding of
+  // n (≈ 1e-16 relative, over 1e-6 for the thinnest triangle kept below) at most: the margin
+  // takes that too (a triangle off by more than an eighth of it is treated as degenerate).
+  // Zero-filled lanes (degenerate triangles and the last quad's padding) bound nothing.
+  wide_margin_ = float_above(margin);
+  quads_.assign((corners_.size() + 3) / 4, SlotQuad{});
+  for (std::size_t slot = 0; slot < corners_.size(); ++slot) {
     SlotQuad& q = quads_[slot / 4];
     const std::size_t k = slot % 4;
-    const SlotBound& b = bounds_[slot];
-    for (int a = 0; a < 3; ++a) {
-      q.s[a][k] = static_cast<float>(b.s[a] - wide_origin_[a]);
-      q.n[a][k] = static_cast<float>(b.n[a]);
+    for (int i = 0; i < 3; ++i) q.c[i][k] = wide_margin_;
+    const Corners& c = corners_[slot];
+    const Eigen::Vector3d corner[3] = {c.a - wide_origin_, c.b - wide_origin_, c.c - wide_origin_};
+    const Eigen::Vector3d ab = corner[1] - corner[0], ac = corner[2] - corner[0];
+    const Eigen::Vector3d normal = ab.cross(ac);
+    // The exact test's own threshold for a triangle too thin for its regions to be trusted.
+    if (!(normal.squaredNorm() > 1e-12 * ab.squaredNorm() * ac.squaredNorm())) continue;
+    const Eigen::Vector3d n = normal.normalized();
+    const double h = n.dot((corner[0] + corner[1] + corner[2]) / 3.0);
+    double off_plane = 0;
+    for (const auto& x : corner) off_plane = std::max(off_plane, std::abs(n.dot(x) - h));
+    if (!(off_plane <= margin / 8)) continue;
+    for (int i = 0; i < 3; ++i) {
+      const Eigen::Vector3d& from = corner[i];
+      Eigen::Vector3d m = (corner[(i + 1) % 3] - from).cross(n).normalized();
+      if (m.dot(corner[(i + 2) % 3] - from) > 0) m = -m;
+      double offset = -std::numeric_limits<double>::infinity();
+      for (const auto& x : corner) offset = std::max(offset, m.dot(x));
+      for (int a = 0; a < 3; ++a) q.m[i][a][k] = static_cast<float>(m[a]);
+      q.c[i][k] = float_above(offset + margin);
     }
-    q.r[k] = float_above(b.r + margin);
-    q.t[k] = float_above(b.t + margin);
+    for (int a = 0; a < 3; ++a) q.n[a][k] = static_cast<float>(n[a]);
+    q.h[k] = static_cast<float>(h);
   }
 }
 
@@ -512,14 +554,17 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, std::int
 
 [[gnu::flatten]] MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, NeighbourhoodCache& cache,
                                                                double margin) const {
+  // The closest listed triangle, when the list was scanned: the search's first bound on a miss.
+  MeshPointResult start;
+  std::int32_t start_slot = -1;
   if (cache.radius >= 0) {
     const double s = (p - cache.centre).norm();
     if (s < cache.radius) {
       // In order of distance from the centre: once |c − T| − s exceeds the best distance, this
       // triangle and every later one are farther from p than the best (triangle inequality).
       const double slack = 1e-9 * (1.0 + p.cwiseAbs().maxCoeff());
-      MeshPointResult best;
-      std::int32_t best_slot = -1;
+      MeshPointResult& best = start;
+      std::int32_t& best_slot = start_slot;
       double bound = std::numeric_limits<double>::infinity();
       for (const NeighbourhoodCache::Entry& e : cache.entries) {
         if (static_cast<double>(e.lower) - s > bound + slack) break;
@@ -539,21 +584,19 @@ MeshPointResult PointMeshQuery::closest_point(const Eigen::Vector3d& p, std::int
     }
   }
   const double moved = cache.has_previous ? (p - cache.previous).norm() : std::numeric_limits<double>::infinity();
-  // Warm-started from the previous answer or, when the point keeps a list, from the triangle
-  // it settled on, whichever is closer: on the pass that comes back from a perturbed start's
-  // first (far) pass, the settled triangle is the better first bound (2 % of a study).
-  MeshPointResult start;
-  std::int32_t start_slot = -1;
+  // Warm-started from the closest of: the listed triangles scanned above (a point coming back
+  // near its list, on the pass after a perturbed start's first, far one), the previous answer
+  // and, when the list was not scanned, the triangle the point settled on (its first entry).
   auto consider = [&](std::int32_t slot) {
+    if (slot == start_slot) return;
     const Corners& c = corners_[static_cast<std::size_t>(slot)];
     take_if_closer(geometry::closest_point_on_triangle(p, c.a, c.b, c.c), slot, start, start_slot);
   };
+  const bool scanned = start_slot >= 0;
   if (contains_triangle(cache.last_triangle)) {
     consider(slot_of_triangle_[static_cast<std::size_t>(cache.last_triangle)]);
   }
-  if (cache.radius >= 0 && !cache.entries.empty() && cache.entries.front().slot != start_slot) {
-    consider(cache.entries.front().slot);
-  }
+  if (!scanned && cache.radius >= 0 && !cache.entries.empty()) consider(cache.entries.front().slot);
   if (start_slot >= 0) start.triangle = triangle_of_slot_[static_cast<std::size_t>(start_slot)];
   const MeshPointResult r = search(p, start, start_slot);
   cache.last_triangle = r.triangle;
@@ -876,6 +919,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
     const __m128 py = _mm_set1_ps(static_cast<float>(q.y()));
     const __m128 pz = _mm_set1_ps(static_cast<float>(q.z()));
     const __m128 reach2 = _mm_set1_ps(float_above(radius2));
+    const __m128 margin = _mm_set1_ps(wide_margin_);
     std::int32_t stack[256];
     int top = 0;
     stack[top++] = 0;
@@ -893,7 +937,7 @@ void PointMeshQuery::collect(const Eigen::Vector3d& p, double radius2,
         const std::int32_t first = w.first[k], end = w.first[k] + w.count[k];
         for (std::int32_t quad = first / 4; quad * 4 < end; ++quad) {
           const SlotQuad& b = quads_[static_cast<std::size_t>(quad)];
-          int slots = _mm_movemask_ps(_mm_cmple_ps(coin_lanes2(b.s, b.n, b.r, b.t, px, py, pz), reach2));
+          int slots = _mm_movemask_ps(_mm_cmple_ps(prism_lanes2(b, px, py, pz, margin), reach2));
           while (slots != 0) {
             const int j = __builtin_ctz(static_cast<unsigned>(slots));
             slots &= slots - 1;
@@ -980,6 +1024,7 @@ inline void PointMeshQuery::scan_leaf_wide(const Eigen::Vector3d& p, const float
                                            std::int32_t count, MeshPointResult& best, std::int32_t& best_slot,
                                            std::int32_t skip_slot) const {
   const __m128 px = _mm_set1_ps(q[0]), py = _mm_set1_ps(q[1]), pz = _mm_set1_ps(q[2]);
+  const __m128 margin = _mm_set1_ps(wide_margin_);
   const std::int32_t end = first + count;
   constexpr int kMax = 64;
   std::int32_t kept[kMax + 4];
@@ -996,7 +1041,7 @@ inline void PointMeshQuery::scan_leaf_wide(const Eigen::Vector3d& p, const float
   const __m128 best2 = _mm_set1_ps(float_not_below(best.squared_distance));
   for (std::int32_t quad = first / 4; quad * 4 < end; ++quad) {
     const SlotQuad& b = quads_[static_cast<std::size_t>(quad)];
-    const __m128 lb2 = coin_lanes2(b.s, b.n, b.r, b.t, px, py, pz);
+    const __m128 lb2 = prism_lanes2(b, px, py, pz, margin);
     int mask = _mm_movemask_ps(_mm_cmple_ps(lb2, best2));
     alignas(16) float lb[4];
     _mm_store_ps(lb, lb2);
@@ -1080,7 +1125,7 @@ bool PointMeshQuery::search_wide(const Eigen::Vector3d& p, MeshPointResult& best
     _mm_store_si128(reinterpret_cast<__m128i*>(place), rank);
     for (int k = 0; k < 4; ++k) {
       stack[top + place[k]] = {w.first[k], w.count[k], lb[k]};
-      // The memory a kept child will read: its wide node, or its leaf's first coins (for a
+      // The memory a kept child will read: its wide node, or its leaf's first prisms (for a
       // dropped child, this node again, which is in the cache already).
       const std::size_t child = static_cast<std::size_t>(std::max(0, w.first[k]));
       const char* next = w.count[k] == 0 ? reinterpret_cast<const char*>(&wide_[child])
@@ -1089,7 +1134,9 @@ bool PointMeshQuery::search_wide(const Eigen::Vector3d& p, MeshPointResult& best
       __builtin_prefetch(next);
       __builtin_prefetch(next + 64);
     }
-    top += __builtin_popcount(static_cast<unsigned>(mask));
+    // (__builtin_popcount is a call into libgcc without -mpopcnt, which x86-64's baseline lacks.)
+    constexpr std::int8_t kKeptOf[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+    top += kKeptOf[mask];
   }
   return true;
 #else

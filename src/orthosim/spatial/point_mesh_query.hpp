@@ -197,12 +197,20 @@ class PointMeshQuery {
     std::int32_t first[4];  ///< leaf: first slot; inner: index into wide_
     std::int32_t count[4];  ///< leaf: triangles (> 0); inner: 0; no child: −1
   };
-  /// The coins of four consecutive slots (4k .. 4k+3) in single precision, like WideNode's.
+  /// The prism bounds of four consecutive slots (4k .. 4k+3) in single precision, relative to
+  /// `wide_origin_`, lane k for slot 4k + k. A triangle lies in its plane {x : n·x = h} and on
+  /// the inner side of the three planes through its edges perpendicular to it
+  /// {x : m_i·x ≤ c_i}, so for n, m_i unit and orthogonal, Pythagoras gives
+  ///   d(p, triangle)² ≥ (n·p − h)² + max(0, max_i (m_i·p − c_i))²,
+  /// which is the exact distance wherever the closest point lies on the face or inside an
+  /// edge, and a little short of it near a corner: a far tighter screen than a coin, so that
+  /// few slots but the winner reach the exact test. The edge offsets c_i are grown by the
+  /// margin (see build_wide); a degenerate triangle has n = m_i = 0 and bound 0.
   struct alignas(64) SlotQuad {
-    float s[3][4];
-    float n[3][4];
-    float r[4];
-    float t[4];
+    float n[3][4];     ///< unit normal
+    float h[4];        ///< plane offset n·a
+    float m[3][3][4];  ///< m[i][axis]: unit normal of the plane through edge i, pointing out
+    float c[3][4];     ///< edge offsets max over corners of m_i·corner, plus the margin
   };
   static SlotBound coin_of(const Corners* run, std::size_t count, double slack);
   static bool farther_than(const SlotBound& b, const Eigen::Vector3d& p, double best_d, double best2);
@@ -217,10 +225,11 @@ class PointMeshQuery {
   /// search() through the wide nodes; false (best untouched) when p is beyond their reach.
   bool search_wide(const Eigen::Vector3d& p, MeshPointResult& best, std::int32_t& best_slot,
                    std::int32_t skip_slot) const;
-  /// Makes wide_ and quads_ from the binary nodes and slot coins, grown by `margin` (mm).
+  /// Makes wide_ and quads_ from the binary nodes, slot coins and corners, grown by `margin`
+  /// (mm), which is kept in wide_margin_.
   void build_wide(double margin);
   /// The exact tests of one leaf's slots (first..first+count) that their single-precision
-  /// coins admit; q is p − wide_origin_ in float.
+  /// prism bounds admit; q is p − wide_origin_ in float.
   void scan_leaf_wide(const Eigen::Vector3d& p, const float* q, std::int32_t first, std::int32_t count,
                       MeshPointResult& best, std::int32_t& best_slot, std::int32_t skip_slot) const;
   /// search() through the binary nodes in double precision (queries beyond the wide reach).
@@ -251,6 +260,7 @@ class PointMeshQuery {
   std::vector<SlotQuad> quads_;  ///< quads_[k] holds slots 4k .. 4k+3
   Eigen::Vector3d wide_origin_ = Eigen::Vector3d::Zero();
   double wide_reach_ = 0;  ///< the wide nodes answer queries with |p − origin|∞ ≤ this
+  float wide_margin_ = 0;  ///< the margin of the wide bounds (mm), rounded up
 };
 
 }  // namespace orthosim::spatial
