@@ -5,6 +5,8 @@
 
 #include <limits>
 
+#include <Eigen/Geometry>
+
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/random.hpp"
 #include "orthosim/spatial/point_mesh_query.hpp"
@@ -143,6 +145,58 @@ TEST(PointMeshQuery, SinglePrecisionBoundsStayExactAtEdgesAndAtTheirReach) {
       const Vector3d p = centre + f * reach * dir / dir.cwiseAbs().maxCoeff();
       EXPECT_EQ(q.closest_point(p).squared_distance, linear_scan(m, p).squared_distance) << f;
     }
+  }
+}
+
+// The leaf screen's corner terms hold only at corners of at most 90° (SlotQuad). Separate
+// obtuse triangles (apex 106° to 174°, every corner order), each queried in the middle of its
+// apex's normal cone, in its plane and off it, with a small decoy triangle 1.15 times as far
+// behind the query: a bound that overstated the distance at the apex by more than 15 % (the
+// corner terms taken at the obtuse corner overstate it by up to 40 %) would let the decoy win.
+TEST(PointMeshQuery, PrismBoundsStayExactAtObtuseCorners) {
+  orthosim::mesh::TriangleMesh m;
+  auto rng = orthosim::make_stream_rng(12, 0);
+  std::vector<Vector3d> queries;
+  std::vector<std::int32_t> expected;
+  auto add = [&](const Vector3d& a, const Vector3d& b, const Vector3d& c) {
+    const auto v = static_cast<std::int32_t>(m.vertices.size());
+    m.vertices.insert(m.vertices.end(), {a, b, c});
+    m.triangles.push_back({v, v + 1, v + 2});
+  };
+  int group = 0;
+  for (double half_base : {1.0, 2.0}) {
+    for (double height : {0.05, 0.2, 0.7}) {
+      for (double s : {0.05, 0.3, 2.0}) {
+        for (double h : {0.0, 0.1, 1.0}) {
+          const Eigen::Matrix3d r =
+              Eigen::Quaterniond(Eigen::Vector4d(random_point(rng, 1.0).homogeneous()).normalized()).toRotationMatrix();
+          const Vector3d apex(20.0 * (group % 6), 20.0 * ((group / 6) % 6), 20.0 * (group / 36));
+          const Vector3d left = apex + r * Vector3d(-half_base, height, 0);
+          const Vector3d right = apex + r * Vector3d(half_base, height, 0);
+          const std::int32_t t = static_cast<std::int32_t>(m.triangle_count());
+          // The obtuse corner first, second or third.
+          if (group % 3 == 0) add(apex, left, right);
+          if (group % 3 == 1) add(left, right, apex);
+          if (group % 3 == 2) add(right, apex, left);
+          const Vector3d n = r * Vector3d(0, 0, 1);
+          const Vector3d query = apex + r * Vector3d(0, -s, 0) + h * n;
+          const Vector3d away = (query - apex).normalized();
+          const Vector3d centre = query + 1.15 * (query - apex).norm() * away;
+          const Vector3d u = away.unitOrthogonal(), w = away.cross(u);
+          const double size = 0.2 * (query - apex).norm();
+          add(centre + size * u, centre - 0.5 * size * u + size * w, centre - 0.5 * size * u - size * w);
+          queries.push_back(query);
+          expected.push_back(t);
+          ++group;
+        }
+      }
+    }
+  }
+  const PointMeshQuery q(m, {}, {.leaf_size = 4});
+  for (std::size_t i = 0; i < queries.size(); ++i) {
+    const MeshPointResult a = q.closest_point(queries[i]);
+    ASSERT_EQ(a.triangle, expected[i]) << i;
+    EXPECT_EQ(a.squared_distance, linear_scan(m, queries[i]).squared_distance) << i;
   }
 }
 

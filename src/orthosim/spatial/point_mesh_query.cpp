@@ -413,8 +413,11 @@ inline __m128 prism_lanes2(const Quad& b, __m128 px, __m128 py, __m128 pz, __m12
   const __m128 out0 = _mm_sub_ps(dot(b.m[0]), _mm_load_ps(b.c[0]));
   const __m128 out1 = _mm_sub_ps(dot(b.m[1]), _mm_load_ps(b.c[1]));
   const __m128 out2 = _mm_sub_ps(dot(b.m[2]), _mm_load_ps(b.c[2]));
-  const __m128 edge = _mm_max_ps(_mm_max_ps(out0, out1), _mm_max_ps(out2, zero));
-  return _mm_add_ps(_mm_mul_ps(face, face), _mm_mul_ps(edge, edge));
+  // Corners 1 and 2 are at most right angles: beyond both edges that meet at one of them, the
+  // point lies in that corner's normal cone, at least √(out² + out²) from it.
+  const __m128 across = _mm_max_ps(out1, zero);
+  const __m128 beside = _mm_max_ps(_mm_max_ps(out0, out2), zero);
+  return _mm_add_ps(_mm_mul_ps(face, face), _mm_add_ps(_mm_mul_ps(across, across), _mm_mul_ps(beside, beside)));
 }
 }  // namespace
 #endif
@@ -510,7 +513,13 @@ void PointMeshQuery::build_wide(double margin) {
     const std::size_t k = slot % 4;
     for (int i = 0; i < 3; ++i) q.c[i][k] = wide_margin_;
     const Corners& c = corners_[slot];
-    const Eigen::Vector3d corner[3] = {c.a - wide_origin_, c.b - wide_origin_, c.c - wide_origin_};
+    Eigen::Vector3d corner[3] = {c.a - wide_origin_, c.b - wide_origin_, c.c - wide_origin_};
+    // Edge i runs from corner i to corner i + 1; edge 1, opposite corner 0, is made the longest,
+    // so that corners 1 and 2 are the two angles of at most 90° (see SlotQuad).
+    const double length2[3] = {(corner[1] - corner[0]).squaredNorm(), (corner[2] - corner[1]).squaredNorm(),
+                                (corner[0] - corner[2]).squaredNorm()};
+    const int longest = length2[0] > length2[1] ? (length2[0] > length2[2] ? 0 : 2) : (length2[1] > length2[2] ? 1 : 2);
+    std::rotate(corner, corner + (longest + 2) % 3, corner + 3);
     const Eigen::Vector3d ab = corner[1] - corner[0], ac = corner[2] - corner[0];
     const Eigen::Vector3d normal = ab.cross(ac);
     // The exact test's own threshold for a triangle too thin for its regions to be trusted.

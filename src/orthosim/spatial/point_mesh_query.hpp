@@ -200,12 +200,16 @@ class PointMeshQuery {
   /// The prism bounds of four consecutive slots (4k .. 4k+3) in single precision, relative to
   /// `wide_origin_`, lane k for slot 4k + k. A triangle lies in its plane {x : n·x = h} and on
   /// the inner side of the three planes through its edges perpendicular to it
-  /// {x : m_i·x ≤ c_i}, so for n, m_i unit and orthogonal, Pythagoras gives
-  ///   d(p, triangle)² ≥ (n·p − h)² + max(0, max_i (m_i·p − c_i))²,
-  /// which is the exact distance wherever the closest point lies on the face or inside an
-  /// edge, and a little short of it near a corner: a far tighter screen than a coin, so that
-  /// few slots but the winner reach the exact test. The edge offsets c_i are grown by the
-  /// margin (see build_wide); a degenerate triangle has n = m_i = 0 and bound 0.
+  /// {x : m_i·x ≤ c_i}, so for n, m_i unit and orthogonal, Pythagoras gives, with
+  /// o_i = max(0, m_i·p − c_i),
+  ///   d(p, triangle)² ≥ (n·p − h)² + o_1² + max(o_0, o_2)².
+  /// Edge i runs from corner i to corner i + 1 and edge 1 is the longest, so corners 1 and 2
+  /// (where edges 0, 1 and 1, 2 meet) are at most right angles: a point beyond both edges
+  /// that meet at such a corner is in the corner's normal cone, at least √(o² + o²) from it
+  /// in the plane. The bound is the exact distance wherever the closest point lies on the face
+  /// or inside an edge, and a little short of it near a corner: a far tighter screen than a
+  /// coin, so that fewer slots but the winner reach the exact test. The edge offsets c_i are
+  /// grown by the margin (see build_wide); a degenerate triangle has n = m_i = 0 and bound 0.
   struct alignas(64) SlotQuad {
     float n[3][4];     ///< unit normal
     float h[4];        ///< plane offset n·a
