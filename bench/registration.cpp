@@ -6,11 +6,13 @@
 // threads of its own) — and the whole examples/chapter4.json grid.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
@@ -389,7 +391,8 @@ BENCHMARK(BM_StudyOpen3D)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterati
 // issue measured it; so is our hierarchy. Ours is "cold" (a fresh query, whose candidate lists
 // are built by the study's own queries, inside the timing: what one `register simulate` pays)
 // and "warm" (the shared query whose lists are already built: each further study of a
-// `register study` grid). `speedup_*` is Open3D's time over our cold one.
+// `register study` grid). `speedup_*` is Open3D's time over our cold one; every time is the
+// lowest of three alternating rounds.
 void BM_StudyRatioVsOpen3D(benchmark::State& state) {
   Setup& s = setup();
   warm_shared_surface(s);
@@ -401,21 +404,28 @@ void BM_StudyRatioVsOpen3D(benchmark::State& state) {
   auto seconds_since = [](std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
+  // Each time is the lowest of kRounds rounds, the three studies alternating within a round:
+  // the shared machine's speed swings by up to a quarter within minutes, and a single round
+  // lets a slow spell fall on either side of the ratio.
+  constexpr int kRounds = 3;
   auto measure = [&](Times& t) {
-    const spatial::PointMeshQuery fresh(s.mesh, s.roi);
-    fresh.prepare_grid();
-    auto t0 = std::chrono::steady_clock::now();
-    ours = run_simulation(fresh, s.pattern, s.targets, p);
-    t.cold = seconds_since(t0);
-    t0 = std::chrono::steady_clock::now();
-    warm = run_simulation(*s.surface, s.pattern, s.targets, p);
-    t.warm = seconds_since(t0);
-    t0 = std::chrono::steady_clock::now();
-    o3d = open3d_study(s, p);
-    t.open3d = seconds_since(t0);
-    // The grid changes the time, never the numbers.
-    if (warm.accuracy_rms_mm != ours.accuracy_rms_mm || warm.tre_mm.mean != ours.tre_mm.mean) {
-      state.SkipWithError("the warm study's numbers differ from the cold one's");
+    t.cold = t.warm = t.open3d = std::numeric_limits<double>::infinity();
+    for (int round = 0; round < kRounds; ++round) {
+      const spatial::PointMeshQuery fresh(s.mesh, s.roi);
+      fresh.prepare_grid();
+      auto t0 = std::chrono::steady_clock::now();
+      ours = run_simulation(fresh, s.pattern, s.targets, p);
+      t.cold = std::min(t.cold, seconds_since(t0));
+      t0 = std::chrono::steady_clock::now();
+      warm = run_simulation(*s.surface, s.pattern, s.targets, p);
+      t.warm = std::min(t.warm, seconds_since(t0));
+      t0 = std::chrono::steady_clock::now();
+      o3d = open3d_study(s, p);
+      t.open3d = std::min(t.open3d, seconds_since(t0));
+      // The grid changes the time, never the numbers.
+      if (warm.accuracy_rms_mm != ours.accuracy_rms_mm || warm.tre_mm.mean != ours.tre_mm.mean) {
+        state.SkipWithError("the warm study's numbers differ from the cold one's");
+      }
     }
   };
   for (auto _ : state) {
@@ -425,6 +435,7 @@ void BM_StudyRatioVsOpen3D(benchmark::State& state) {
     }
     measure(all);
   }
+  state.counters["rounds"] = kRounds;
   state.counters["threads"] = static_cast<double>(
       tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
   state.counters["ours_1t_s"] = one.cold;
