@@ -170,6 +170,9 @@ struct SimulateOptions {
   int mc = 100, icp_max = 100;
   std::uint64_t seed = 1;
   bool plain = false, trials = false;
+  // Speed switches (registration::IcpCriteria): the numbers are the same whichever is set.
+  registration::IcpCriteria speed;
+  bool no_neighbourhood_cache = false, no_candidate_grid = false;
 };
 
 void add_simulate(CLI::App& group) {
@@ -196,6 +199,18 @@ void add_simulate(CLI::App& group) {
                    ->capture_default_str();
   cmd->add_flag("--plain-icp", o->plain, "Fig. 4-1 exactly: the same as --icp-step point-to-point")->excludes(step);
   cmd->add_option("--targets", o->targets, "TRE target points (default: anterosuperior head–neck junction)");
+  cmd->add_flag("--no-neighbourhood-cache", o->no_neighbourhood_cache,
+                "speed switch: no per-point neighbourhood lists (the same numbers, slower)");
+  cmd->add_option("--neighbourhood-margin", o->speed.neighbourhood_margin_mm,
+                  "speed switch: reach of a neighbourhood list beyond its point's distance (mm)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--neighbourhood-rebuilds", o->speed.neighbourhood_rebuilds,
+                  "speed switch: lists a point may build per trial before it uses the candidate grid")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--no-candidate-grid", o->no_candidate_grid,
+                "speed switch: the hierarchy instead of the candidate grid where no list answers");
   cmd->add_option("--seed", o->seed, "seed")->capture_default_str();
   cmd->add_flag("--trials", o->trials, "include every Monte-Carlo iteration in the output");
   cmd->add_option("--out", o->out, "result JSON")->required();
@@ -209,6 +224,10 @@ void add_simulate(CLI::App& group) {
     p.monte_carlo = o->mc;
     p.seed = o->seed;
     p.criteria.max_iterations = o->icp_max;
+    p.criteria.neighbourhood_cache = !o->no_neighbourhood_cache;
+    p.criteria.neighbourhood_margin_mm = o->speed.neighbourhood_margin_mm;
+    p.criteria.neighbourhood_rebuilds = o->speed.neighbourhood_rebuilds;
+    p.criteria.candidate_grid = !o->no_candidate_grid;
     p.criteria.step = o->plain ? registration::IcpStep::point_to_point
                                : registration::parse_icp_step(o->icp_step, "--icp-step");
     std::optional<std::pair<double, double>> roi;

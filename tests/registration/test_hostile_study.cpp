@@ -92,6 +92,18 @@ TEST(HostileStudy, WrongTypes) {
   doc["defaults"]["icp_step"] = "newton";
   expect_error(study_error(doc), "unknown ICP step 'newton'");
   doc = study_doc();
+  doc["defaults"]["neighbourhood_cache"] = 1;
+  expect_error(study_error(doc), "\"neighbourhood_cache\" must be true or false, got 1");
+  doc = study_doc();
+  doc["experiments"][0]["candidate_grid"] = "no";
+  expect_error(study_error(doc), "experiment 1: \"candidate_grid\" must be true or false");
+  doc = study_doc();
+  doc["defaults"]["neighbourhood_rebuilds"] = -1;
+  expect_error(study_error(doc), "\"neighbourhood_rebuilds\" must be a whole number from 0");
+  doc = study_doc();
+  doc["defaults"]["neighbourhood_margin"] = -0.5;
+  expect_error(study_error(doc), "\"neighbourhood_margin\" must be ≥ 0");
+  doc = study_doc();
   doc["defaults"]["accelerate"] = false;
   expect_error(study_error(doc), "\"accelerate\" was replaced by \"icp_step\"");
   doc = study_doc();

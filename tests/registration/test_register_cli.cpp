@@ -70,6 +70,22 @@ TEST(RegisterCli, PatternSimulateAndStudy) {
   EXPECT_EQ(a["parameters"]["icp_step"], "anderson");
   EXPECT_NEAR(a["accuracy_rms_mm"].get<double>(), j["accuracy_rms_mm"].get<double>(), 0.01);
   EXPECT_GT(a["mean_correspondence_passes"].get<double>(), j["mean_correspondence_passes"].get<double>());
+  // The speed switches change the time, never the numbers; they are recorded.
+  EXPECT_EQ(j["parameters"]["neighbourhood_cache"], true);
+  EXPECT_EQ(j["parameters"]["candidate_grid"], true);
+  const std::string out4 = (f.dir / "r4.json").string();
+  r = test::run_cli(args.substr(0, args.size() - out.size()) + out4 +
+                    " --no-neighbourhood-cache --no-candidate-grid --neighbourhood-rebuilds 0");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto slow = nlohmann::json::parse(test::slurp(out4));
+  EXPECT_EQ(slow["parameters"]["neighbourhood_cache"], false);
+  EXPECT_EQ(slow["parameters"]["candidate_grid"], false);
+  EXPECT_EQ(slow["parameters"]["neighbourhood_rebuilds"], 0);
+  for (const char* key : {"accuracy_rms_mm", "consistency_2sd", "tre_mm", "mean_correspondence_passes"}) {
+    EXPECT_EQ(slow[key], j[key]) << key;
+  }
+  r = test::run_cli(args.substr(0, args.size() - out.size()) + out4 + " --neighbourhood-margin -1");
+  EXPECT_EQ(r.exit_code, 2) << r.err;
 
   // A small study: two groups, CSV + JSON + SVG.
   const std::string config = (f.dir / "study.json").string();

@@ -37,6 +37,13 @@ int whole_number(const nlohmann::json& j, const char* key, double lo, double hi,
   return static_cast<int>(x);
 }
 
+bool boolean(const nlohmann::json& j, const char* key, const std::string& source) {
+  if (!j.at(key).is_boolean()) {
+    throw InputError(source, std::string("\"") + key + "\" must be true or false, got " + j.at(key).dump());
+  }
+  return j.at(key).get<bool>();
+}
+
 // get<std::uint64_t>() threw json::type_error on a string and wrapped -1 to 2^64 − 1.
 std::uint64_t seed_value(const nlohmann::json& j, const char* key, const std::string& source) {
   if (!j.at(key).is_number_unsigned()) {
@@ -114,6 +121,15 @@ void apply_parameters(const nlohmann::json& j, SimulationParameters& p, const st
     }
     p.criteria.step = parse_icp_step(j.at("icp_step").get<std::string>(), source);
   }
+  // Speed switches (IcpCriteria): the numbers are the same to the bit whichever is set.
+  if (j.contains("neighbourhood_cache")) p.criteria.neighbourhood_cache = boolean(j, "neighbourhood_cache", source);
+  if (j.contains("neighbourhood_margin")) {
+    p.criteria.neighbourhood_margin_mm = non_negative(j, "neighbourhood_margin", source);
+  }
+  if (j.contains("neighbourhood_rebuilds")) {
+    p.criteria.neighbourhood_rebuilds = whole_number(j, "neighbourhood_rebuilds", 0, kMaxInt, source);
+  }
+  if (j.contains("candidate_grid")) p.criteria.candidate_grid = boolean(j, "candidate_grid", source);
 }
 
 StudyConfig parse_study_config(const nlohmann::json& j, const std::filesystem::path& base, const std::string& source) {
@@ -199,7 +215,11 @@ nlohmann::json parameters_to_json(const SimulationParameters& p) {
           {"seed", p.seed},
           {"icp_max_iterations", p.criteria.max_iterations},
           {"icp_rms_change_mm", p.criteria.rms_change_mm},
-          {"icp_step", icp_step_name(p.criteria.step)}};
+          {"icp_step", icp_step_name(p.criteria.step)},
+          {"neighbourhood_cache", p.criteria.neighbourhood_cache},
+          {"neighbourhood_margin_mm", p.criteria.neighbourhood_margin_mm},
+          {"neighbourhood_rebuilds", p.criteria.neighbourhood_rebuilds},
+          {"candidate_grid", p.criteria.candidate_grid}};
 }
 
 nlohmann::json summary_to_json(const SimulationSummary& s, bool trials) {
