@@ -229,8 +229,8 @@ class PointMeshQuery {
   /// search() through the wide nodes; false (best untouched) when p is beyond their reach.
   bool search_wide(const Eigen::Vector3d& p, MeshPointResult& best, std::int32_t& best_slot,
                    std::int32_t skip_slot) const;
-  /// Makes wide_ and quads_ from the binary nodes, slot coins and corners, grown by `margin`
-  /// (mm), which is kept in wide_margin_.
+  /// Makes wide_ from the binary nodes (boxes and coins) and quads_ from the slots' corners,
+  /// their bounds grown by `margin` (mm), which is kept in wide_margin_.
   void build_wide(double margin);
   /// The exact tests of one leaf's slots (first..first+count) that their single-precision
   /// prism bounds admit; q is p − wide_origin_ in float.
