@@ -161,20 +161,8 @@ class ClockBins {
       const Eigen::Vector3d p[3] = {soup_.corner(t, 0) - origin, soup_.corner(t, 1) - origin,
                                     soup_.corner(t, 2) - origin};
       const double d[3] = {n.dot(p[0]), n.dot(p[1]), n.dot(p[2])};
-      // A corner on the plane counts as positive, so every crossing is found once.
-      const bool pos[3] = {d[0] >= 0.0, d[1] >= 0.0, d[2] >= 0.0};
-      if (pos[0] == pos[1] && pos[1] == pos[2]) return;
       Eigen::Vector3d q[2];
-      int k = 0;
-      for (int i = 0; i < 3 && k < 2; ++i) {
-        const int j = (i + 1) % 3;
-        if (pos[i] != pos[j]) q[k++] = p[i] + d[i] / (d[i] - d[j]) * (p[j] - p[i]);
-      }
-      if (k != 2) return;
-      // Solid on the left: the outward face normal, projected into the plane, points to the
-      // segment's right.
-      const Eigen::Vector3d face = (p[1] - p[0]).cross(p[2] - p[0]);
-      if ((q[1] - q[0]).cross(n).dot(face) < 0.0) std::swap(q[0], q[1]);
+      if (!mesh::triangle_plane_segment(p, d, n, q)) return;
       out.push_back({Eigen::Vector2d(q[0].dot(e1), q[0].dot(e2)), Eigen::Vector2d(q[1].dot(e1), q[1].dot(e2))});
     };
     std::size_t i = 0, j = 0;

@@ -448,18 +448,8 @@ NeckSegments neck_plane_segments(const mesh::TriangleMesh& soup, const std::vect
     for (int k = k0; k <= k1; ++k) {
       const double level = (first_f + step_f * k) * radius;
       const double d[3] = {h[0] - level, h[1] - level, h[2] - level};
-      // As mesh::section_mesh: a corner on the plane counts as above it; solid on the left.
-      const bool pos[3] = {d[0] >= 0.0, d[1] >= 0.0, d[2] >= 0.0};
-      if (pos[0] == pos[1] && pos[1] == pos[2]) continue;
       Eigen::Vector3d q[2];
-      int n = 0;
-      for (int i = 0; i < 3 && n < 2; ++i) {
-        const int j = (i + 1) % 3;
-        if (pos[i] != pos[j]) q[n++] = p[i] + d[i] / (d[i] - d[j]) * (p[j] - p[i]);
-      }
-      if (n != 2) continue;
-      const Eigen::Vector3d face = (p[1] - p[0]).cross(p[2] - p[0]);
-      if ((q[1] - q[0]).cross(axis).dot(face) < 0.0) std::swap(q[0], q[1]);
+      if (!mesh::triangle_plane_segment(p, d, axis, q)) continue;
       // Relative to the plane's axis point (p is relative to the centre, on the axis).
       segments[static_cast<std::size_t>(k)].push_back({Eigen::Vector2d(q[0].dot(e1), q[0].dot(e2)),
                                                        Eigen::Vector2d(q[1].dot(e1), q[1].dot(e2))});

@@ -13,17 +13,27 @@ double cross2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x()
 
 }  // namespace
 
+namespace {
+
+// Distance along the ray from the origin in direction `dir` to segment s, or -1 when it misses.
+double ray_segment_distance(const std::array<Eigen::Vector2d, 2>& s, const Eigen::Vector2d& dir) {
+  const Eigen::Vector2d e = s[1] - s[0];
+  const double denom = cross2(dir, e);
+  if (std::abs(denom) < 1e-15) return -1.0;
+  // origin + t·dir = s0 + w·e
+  const double t = cross2(s[0], e) / denom;
+  const double w = cross2(s[0], dir) / denom;
+  return t > 0.0 && w >= 0.0 && w <= 1.0 ? t : -1.0;
+}
+
+}  // namespace
+
 std::vector<double> PlaneSection::ray_crossings(double angle_rad) const {
   const Eigen::Vector2d dir(std::cos(angle_rad), std::sin(angle_rad));
   std::vector<double> out;
   for (const auto& s : segments) {
-    const Eigen::Vector2d e = s[1] - s[0];
-    const double denom = cross2(dir, e);
-    if (std::abs(denom) < 1e-15) continue;
-    // origin + t·dir = s0 + w·e
-    const double t = cross2(s[0], e) / denom;
-    const double w = cross2(s[0], dir) / denom;
-    if (t > 0.0 && w >= 0.0 && w <= 1.0) out.push_back(t);
+    const double t = ray_segment_distance(s, dir);
+    if (t > 0.0) out.push_back(t);
   }
   std::sort(out.begin(), out.end());
   return out;
@@ -33,12 +43,8 @@ std::optional<double> PlaneSection::first_crossing(double angle_rad) const {
   const Eigen::Vector2d dir(std::cos(angle_rad), std::sin(angle_rad));
   double best = std::numeric_limits<double>::infinity();
   for (const auto& s : segments) {
-    const Eigen::Vector2d e = s[1] - s[0];
-    const double denom = cross2(dir, e);
-    if (std::abs(denom) < 1e-15) continue;
-    const double t = cross2(s[0], e) / denom;
-    const double w = cross2(s[0], dir) / denom;
-    if (t > 0.0 && w >= 0.0 && w <= 1.0) best = std::min(best, t);
+    const double t = ray_segment_distance(s, dir);
+    if (t > 0.0) best = std::min(best, t);
   }
   if (!std::isfinite(best)) return std::nullopt;
   return best;
@@ -59,23 +65,8 @@ PlaneSection section_mesh(const TriangleMesh& mesh, const Eigen::Vector3d& origi
       continue;
     }
     const double d[3] = {n.dot(p[0]), n.dot(p[1]), n.dot(p[2])};
-    // A vertex exactly on the plane counts as positive, so every crossing is found once.
-    const bool pos[3] = {d[0] >= 0.0, d[1] >= 0.0, d[2] >= 0.0};
-    if (pos[0] == pos[1] && pos[1] == pos[2]) continue;
     Eigen::Vector3d q[2];
-    int k = 0;
-    for (int i = 0; i < 3 && k < 2; ++i) {
-      const int j = (i + 1) % 3;
-      if (pos[i] != pos[j]) {
-        const double w = d[i] / (d[i] - d[j]);
-        q[k++] = p[i] + w * (p[j] - p[i]);
-      }
-    }
-    if (k != 2) continue;
-    // Solid on the left: the outward face normal, projected into the plane, points to the
-    // segment's right, i.e. along direction × n.
-    const Eigen::Vector3d face = (p[1] - p[0]).cross(p[2] - p[0]);
-    if ((q[1] - q[0]).cross(n).dot(face) < 0.0) std::swap(q[0], q[1]);
+    if (!triangle_plane_segment(p, d, n, q)) continue;
     s.segments.push_back({Eigen::Vector2d(q[0].dot(e1), q[0].dot(e2)), Eigen::Vector2d(q[1].dot(e1), q[1].dot(e2))});
   }
   return s;

@@ -8,6 +8,8 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <utility>
 
 #include "orthosim/mesh/triangle_mesh.hpp"
 
@@ -30,6 +32,28 @@ struct PlaneSection {
   /// The point of plane coordinates `uv` in mesh coordinates.
   Eigen::Vector3d to_3d(const Eigen::Vector2d& uv) const { return origin + uv.x() * e1 + uv.y() * e2; }
 };
+
+/// Where a triangle crosses a plane: corners p[k] (any common origin) at signed heights d[k]
+/// above the plane, whose unit normal is `normal`. Writes the crossing segment's ends to q,
+/// oriented so that the solid of an outward-oriented mesh lies on its left seen against
+/// `normal` (the face normal, projected into the plane, points to the segment's right), and
+/// returns true; false when the triangle does not cross. A corner on the plane counts as above
+/// it, so a crossing through a shared edge or corner is found once. Inline: sections of a whole
+/// mesh call it per triangle.
+inline bool triangle_plane_segment(const Eigen::Vector3d (&p)[3], const double (&d)[3], const Eigen::Vector3d& normal,
+                                   Eigen::Vector3d (&q)[2]) {
+  const bool pos[3] = {d[0] >= 0.0, d[1] >= 0.0, d[2] >= 0.0};
+  if (pos[0] == pos[1] && pos[1] == pos[2]) return false;
+  int k = 0;
+  for (int i = 0; i < 3 && k < 2; ++i) {
+    const int j = (i + 1) % 3;
+    if (pos[i] != pos[j]) q[k++] = p[i] + d[i] / (d[i] - d[j]) * (p[j] - p[i]);
+  }
+  if (k != 2) return false;
+  const Eigen::Vector3d face = (p[1] - p[0]).cross(p[2] - p[0]);
+  if ((q[1] - q[0]).cross(normal).dot(face) < 0.0) std::swap(q[0], q[1]);
+  return true;
+}
 
 /// Section of `mesh` by the plane through `origin` spanned by orthonormal e1, e2. Only triangles
 /// with a vertex within `max_radius` of `origin` are used (0: all).
