@@ -120,88 +120,6 @@ Region describe_region(const VoxelRegion& vr, mesh::TriangleMesh mesh, const Nec
   return r;
 }
 
-/// Signed distance to a closed-by-winding-number surface: magnitude from the closest point,
-/// sign from the generalised winding number (inside when ≥ ½). It owns a copy of the surface:
-/// the plan moves the ball-pivoting mesh into its details while this solid is still in use.
-class WindingSolid {
- public:
-  explicit WindingSolid(mesh::TriangleMesh s) : surface_(std::move(s)), query_(surface_, {}, {}, "seed surface") {}
-  double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
-    const auto c = query_.closest_point(p);
-    const double d = std::sqrt(c.squared_distance);
-    const bool inside = winding_number(surface_, p) >= 0.5;
-    if (gradient) {
-      Eigen::Vector3d g = p - c.point;
-      if (g.norm() < 1e-12) g = surface_.scaled_normal(static_cast<std::size_t>(c.triangle));
-      g.normalize();
-      *gradient = inside ? Eigen::Vector3d(-g) : g;
-    }
-    return inside ? -d : d;
-  }
-
- private:
-  mesh::TriangleMesh surface_;  // declared before query_, which is built from it
-  spatial::PointMeshQuery query_;
-};
-
-/// The femur minus a solid given only by its signed distance (the seed method's closed ball-
-/// pivoting volume lies entirely inside the bone and shares its lid with the femur surface, so
-/// carving vertices onto it finds none strictly inside): max(F, −u) re-sampled over the whole
-/// femur surface at `voxel` and meshed watertight. Unlike carve(), this re-samples every facet.
-mesh::TriangleMesh resample_difference(const collision::Body& femur, const WindingSolid& solid,
-                                       const Eigen::AlignedBox3d& solid_box, double voxel) {
-  constexpr int B = SweptField::kBlock;
-  SweptField sf;
-  sf.voxel_mm = voxel;
-  sf.band_mm = 3 * voxel;
-  Eigen::AlignedBox3d box;
-  for (const auto& p : femur.mesh().vertices) box.extend(p);
-  const Eigen::Vector3i lo = ((box.min().array() - 4 * voxel) / (B * voxel)).floor().cast<int>();
-  const Eigen::Vector3i hi = ((box.max().array() + 4 * voxel) / (B * voxel)).floor().cast<int>();
-  const Eigen::Vector3i n = hi - lo + Eigen::Vector3i::Ones();
-  const std::size_t count = static_cast<std::size_t>(n.x()) * n.y() * n.z();
-  const double half = 0.5 * std::sqrt(3.0) * B * voxel;
-  std::vector<std::uint8_t> needed(count, 0);
-  tbb::parallel_for(std::size_t{0}, count, [&](std::size_t i) {
-    const int x = static_cast<int>(i / (static_cast<std::size_t>(n.y()) * n.z()));
-    const int y = static_cast<int>((i / n.z()) % n.y());
-    const int z = static_cast<int>(i % n.z());
-    const Eigen::Vector3d c = ((lo + Eigen::Vector3i(x, y, z)).cast<double>() * B + Eigen::Vector3d::Constant(B / 2.0 - 0.5)) * voxel;
-    needed[i] = std::isfinite(femur.signed_distance(c, half + sf.band_mm).distance) ? 1 : 0;
-  });
-  std::vector<std::array<std::int32_t, 3>> blocks;
-  for (std::size_t i = 0; i < count; ++i) {
-    if (!needed[i]) continue;
-    const int x = static_cast<int>(i / (static_cast<std::size_t>(n.y()) * n.z()));
-    const int y = static_cast<int>((i / n.z()) % n.y());
-    const int z = static_cast<int>(i % n.z());
-    blocks.push_back({lo.x() + x, lo.y() + y, lo.z() + z});
-  }
-  Eigen::AlignedBox3d near_solid = solid_box;
-  near_solid.min().array() -= sf.band_mm + voxel;
-  near_solid.max().array() += sf.band_mm + voxel;
-  sf.blocks.resize(blocks.size());
-  tbb::parallel_for(std::size_t{0}, blocks.size(), [&](std::size_t k) {
-    auto& blk = sf.blocks[k];
-    blk.origin = {blocks[k][0] * B, blocks[k][1] * B, blocks[k][2] * B};
-    for (int a = 0; a < B; ++a)
-      for (int b = 0; b < B; ++b)
-        for (int c = 0; c < B; ++c) {
-          const Eigen::Vector3d p = Eigen::Vector3d(blk.origin[0] + a, blk.origin[1] + b, blk.origin[2] + c) * voxel;
-          double f = femur.signed_distance(p, half + sf.band_mm + voxel).distance;
-          if (!std::isfinite(f)) f = sf.band_mm;  // far outside: the block's centre was near the band
-          double s = f;
-          if (f < sf.band_mm && near_solid.contains(p)) s = std::max(f, -solid(p, nullptr));
-          const std::size_t li = static_cast<std::size_t>((a * B + b) * B + c);
-          blk.s[li] = static_cast<float>(std::clamp(s, -sf.band_mm, sf.band_mm));
-          blk.f[li] = static_cast<float>(f);
-        }
-  });
-  for (std::size_t k = 0; k < blocks.size(); ++k)
-    sf.index.emplace(SweptField::key(blocks[k][0], blocks[k][1], blocks[k][2]), static_cast<std::uint32_t>(k));
-  return mesh_field(sf);
-}
-
 }  // namespace
 
 ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& targets,
@@ -262,8 +180,7 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
   const Eigen::Vector3d fhc = frames.head_centre_mm;
   std::optional<SweptPelvis> swept;
   std::optional<SweptField> field;
-  std::optional<WindingSolid> seed_solid;
-  std::optional<SweptField> seed_field;
+  std::optional<SeedResection> seed;
   if (any && options.method == Method::volume) {
     std::vector<std::vector<Eigen::Isometry3d>> sweeps;
     for (auto& s : plan.sweeps) {
@@ -283,103 +200,28 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
       plan.regions.push_back(describe_region(vr, mesh_field(*field, &vr), plan.neck, frames));
     plan.resection = mesh_field(*field);
   } else if (any) {
-    // The dissertation's method: collision points at 1° increments, in femur coordinates.
-    SeedDetails details;
-    std::vector<Eigen::Vector3d> cloud;
-    collision::CollisionRequest rq;
-    rq.mode = collision::NarrowPhase::seed;  // pelvis vertices against femur triangles (Fig. 5-8)
-    rq.touching_threshold_mm = options.rom.search.threshold_mm;
-    rq.want_contacts = true;
-    rq.max_contacts = 200000;
-    std::vector<Eigen::Vector3d> pelvis_points;  // pelvis coordinates, for the closing projection
-    std::vector<std::size_t> sweep_of_point;
+    std::vector<SeedSweep> seed_sweeps;
+    std::vector<std::size_t> sweep_index;
     for (std::size_t si = 0; si < plan.sweeps.size(); ++si) {
-      auto& s = plan.sweeps[si];
-      if (!s.needs_resection) continue;
-      const auto motion = rom::builtin_motion(s.target.motion);
-      const auto& r = rom_before.at(s.target.motion);
-      // θp: the first impinging 1° step (the dissertation's "pathologic angle", 3° in §5.3).
-      const double first = r.search.first_impinging_step_deg;
-      std::vector<double> angles;
-      for (double a = first; a <= s.target.angle_deg + 1e-9; a += options.seed_step_deg) angles.push_back(a);
-      if (angles.empty() || angles.back() < s.target.angle_deg - 1e-9) angles.push_back(s.target.angle_deg);
-      s.poses = angles.size();
-      for (double a : angles) {
-        const Eigen::Isometry3d pf = frames.pelvis_from_femur(motion.at(a));
-        const auto res = collision::collide(*before->pelvis, *before->femur, pf, rq);
-        const Eigen::Isometry3d fp = pf.inverse();
-        for (const auto& c : res.contacts) {
-          // Both points of a collision: the femur's (its surface, the lid of the volume) and
-          // the pelvis vertex (how deep the pelvis reaches at this increment).
-          cloud.push_back(fp * c.point_on_femur);
-          cloud.push_back(fp * c.point_on_pelvis);
-          pelvis_points.push_back(c.point_on_pelvis);
-          sweep_of_point.push_back(si);
-        }
-      }
+      const auto& sw = plan.sweeps[si];
+      if (!sw.needs_resection) continue;
+      seed_sweeps.push_back({rom::builtin_motion(sw.target.motion),
+                             rom_before.at(sw.target.motion).search.first_impinging_step_deg, sw.target.angle_deg});
+      sweep_index.push_back(si);
     }
-    details.collision_points = cloud.size();  // two per contact
-    // Close the cone's hollow side (Fig. 5-15): every collision point, as a point of the pelvis,
-    // placed at the end pose of its sweep. (The text says "back to the pathologic angle"; with
-    // the femur rotating from θp to θt, the pose that puts those pelvis points on the far side
-    // of the bone to remove is the final one — docs/resection.md discusses it.)
-    for (std::size_t i = 0; i < pelvis_points.size(); ++i) {
-      const auto& s = plan.sweeps[sweep_of_point[i]];
-      const Eigen::Isometry3d fp =
-          frames.pelvis_from_femur(rom::builtin_motion(s.target.motion).at(s.target.angle_deg)).inverse();
-      cloud.push_back(fp * pelvis_points[i]);
+    SeedOptions so;
+    so.step_deg = options.seed_step_deg;
+    so.threshold_mm = options.rom.search.threshold_mm;
+    so.smoothing_iterations = options.seed_smoothing_iterations;
+    so.voxel_mm = options.voxel_mm;
+    seed = seed_resection(*before->pelvis, *before->femur, frames, seed_sweeps, so);
+    for (std::size_t k = 0; k < sweep_index.size(); ++k) plan.sweeps[sweep_index[k]].poses = seed->poses[k];
+    if (seed->field) {
+      for (const auto& vr : label_regions(*seed->field))
+        plan.regions.push_back(describe_region(vr, mesh_field(*seed->field, &vr), plan.neck, frames));
+      plan.resection = mesh_field(*seed->field);
     }
-    details.projected_points = pelvis_points.size();
-    BallPivotingOptions bo;
-    bo.smoothing_iterations = options.seed_smoothing_iterations;
-    bo.downsample_mm = std::max(0.3, options.voxel_mm);
-    auto bpa = ball_pivoting_surface(cloud, bo);
-    details.cloud_points = bpa.points;
-    details.ball_radii_mm = bpa.radii_mm;
-    details.bpa_triangles = bpa.mesh.triangles.size();
-    details.bpa_boundary_edges = bpa.mesh.triangles.empty() ? 0 : mesh::check_mesh(bpa.mesh).boundary_edges;
-    details.bpa_surface = bpa.mesh;
-    if (!bpa.mesh.triangles.empty()) {
-      seed_solid.emplace(details.bpa_surface);
-      // The enclosed volume as a level set (voxel ≥ 0.4 mm: the winding number costs one pass over
-      // the surface per sample), meshed watertight — the closed resection surface.
-      const double v = std::max(0.4, options.voxel_mm);
-      details.closure_voxel_mm = v;
-      SweptField sf;
-      sf.voxel_mm = v;
-      sf.band_mm = 3 * v;
-      Eigen::AlignedBox3d box = mesh::bounding_box(details.bpa_surface);
-      const int B = SweptField::kBlock;
-      const Eigen::Vector3i lo = ((box.min().array() - 4 * v) / (B * v)).floor().cast<int>();
-      const Eigen::Vector3i hi = ((box.max().array() + 4 * v) / (B * v)).floor().cast<int>();
-      std::vector<std::array<std::int32_t, 3>> blocks;
-      for (int x = lo.x(); x <= hi.x(); ++x)
-        for (int y = lo.y(); y <= hi.y(); ++y)
-          for (int z = lo.z(); z <= hi.z(); ++z) blocks.push_back({x, y, z});
-      sf.blocks.resize(blocks.size());
-      tbb::parallel_for(std::size_t{0}, blocks.size(), [&](std::size_t n) {
-        auto& blk = sf.blocks[n];
-        blk.origin = {blocks[n][0] * B, blocks[n][1] * B, blocks[n][2] * B};
-        for (int a = 0; a < B; ++a)
-          for (int b = 0; b < B; ++b)
-            for (int c = 0; c < B; ++c) {
-              const Eigen::Vector3d p = Eigen::Vector3d(blk.origin[0] + a, blk.origin[1] + b, blk.origin[2] + c) * v;
-              // Only bone can be removed: the solid is clipped by the femur.
-              const double f = before->femur->signed_distance(p).distance;
-              const double s = std::max((*seed_solid)(p, nullptr), f);
-              const std::size_t li = static_cast<std::size_t>((a * B + b) * B + c);
-              blk.s[li] = static_cast<float>(std::clamp(s, -sf.band_mm, sf.band_mm));
-              blk.f[li] = static_cast<float>(f);
-            }
-      });
-      for (std::size_t n = 0; n < blocks.size(); ++n)
-        sf.index.emplace(SweptField::key(blocks[n][0], blocks[n][1], blocks[n][2]), static_cast<std::uint32_t>(n));
-      for (const auto& vr : label_regions(sf))
-        plan.regions.push_back(describe_region(vr, mesh_field(sf, &vr), plan.neck, frames));
-      plan.resection = mesh_field(sf);
-      seed_field = std::move(sf);
-    }
-    plan.seed = std::move(details);
+    plan.seed = seed->details;
   }
   for (const auto& r : plan.regions) plan.total_volume_mm3 += r.volume_mm3;
   plan.time_resection_ms = ms_since(t0);
@@ -390,7 +232,7 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
   // --- Femur minus the resection --------------------------------------------------------------
   t0 = Clock::now();
   if (!plan.regions.empty()) {
-    const SweptField& f = field ? *field : *seed_field;
+    const SweptField& f = field ? *field : *seed->field;
     auto near = [&f](const Eigen::Vector3d& p) {
       const Eigen::Vector3d q = p / f.voxel_mm;
       // Any of the 8 voxels around p within the band of the resection field.
@@ -405,9 +247,10 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
     if (field) {
       SolidField solid = [&swept](const Eigen::Vector3d& p, Eigen::Vector3d* g) { return swept->exact(p, g); };
       plan.femur_resected = carve(femur, solid, near, options.carve, &plan.carve);
+    } else if (seed->femur_resected) {
+      plan.femur_resected = *seed->femur_resected;
     } else {
-      plan.femur_resected = resample_difference(*before->femur, *seed_solid, mesh::bounding_box(plan.seed->bpa_surface),
-                                                plan.seed->closure_voxel_mm);
+      plan.femur_resected = carve(femur, seed->solid, near, options.carve, &plan.carve);
     }
   } else {
     plan.femur_resected = femur;

@@ -23,6 +23,7 @@
 #include "orthosim/mesh/triangle_mesh.hpp"
 #include "orthosim/resection/carve.hpp"
 #include "orthosim/resection/neck.hpp"
+#include "orthosim/resection/seed_method.hpp"
 #include "orthosim/rom/articular.hpp"
 #include "orthosim/rom/joint.hpp"
 
@@ -79,17 +80,6 @@ struct ClosedLoopRow {
   bool before_impinged = true;  ///< false: free up to the search limit
   bool after_impinged = true;
   bool reached() const { return !target_deg || after_deg >= *target_deg - 0.5; }
-};
-
-struct SeedDetails {
-  std::size_t collision_points = 0;   ///< femur and pelvis point of every contact, stacked over the 1° increments (Fig. 5-14)
-  std::size_t projected_points = 0;   ///< pelvis points placed at the end pose (Fig. 5-15B)
-  std::size_t cloud_points = 0;       ///< after down-sampling, fed to ball pivoting
-  std::vector<double> ball_radii_mm;
-  std::size_t bpa_triangles = 0;
-  std::size_t bpa_boundary_edges = 0;  ///< holes left by ball pivoting (0: closed)
-  double closure_voxel_mm = 0;
-  mesh::TriangleMesh bpa_surface;      ///< smoothed ball-pivoting surface, as fitted
 };
 
 struct ResectionPlan {

@@ -281,6 +281,68 @@ SweptField compute_swept_field(const collision::Body& femur, const SweptPelvis& 
   return field;
 }
 
+std::vector<std::array<std::int32_t, 3>> blocks_covering(const Eigen::AlignedBox3d& box, double voxel_mm) {
+  constexpr int B = SweptField::kBlock;
+  std::vector<std::array<std::int32_t, 3>> blocks;
+  if (box.isEmpty()) return blocks;
+  // Voxel (i,j,k) is centred at (i,j,k)·voxel, so block b holds the centres b·B … b·B + B − 1.
+  const Eigen::Vector3i lo = (box.min() / (B * voxel_mm)).array().floor().cast<int>();
+  const Eigen::Vector3i hi = (box.max() / (B * voxel_mm)).array().floor().cast<int>();
+  for (int x = lo.x(); x <= hi.x(); ++x)
+    for (int y = lo.y(); y <= hi.y(); ++y)
+      for (int z = lo.z(); z <= hi.z(); ++z) blocks.push_back({x, y, z});
+  return blocks;
+}
+
+SweptField sample_field(std::vector<std::array<std::int32_t, 3>> blocks, double voxel_mm, double band_mm,
+                        const FieldSample& sample) {
+  constexpr int B = SweptField::kBlock;
+  std::sort(blocks.begin(), blocks.end());
+  blocks.erase(std::unique(blocks.begin(), blocks.end()), blocks.end());
+  SweptField field;
+  field.voxel_mm = voxel_mm;
+  field.band_mm = band_mm;
+  field.blocks.resize(blocks.size());
+  tbb::parallel_for(std::size_t{0}, blocks.size(), [&](std::size_t n) {
+    SweptField::Block& blk = field.blocks[n];
+    blk.origin = {blocks[n][0] * B, blocks[n][1] * B, blocks[n][2] * B};
+    for (int a = 0; a < B; ++a)
+      for (int b = 0; b < B; ++b)
+        for (int c = 0; c < B; ++c) {
+          const Eigen::Vector3d p = Eigen::Vector3d(blk.origin[0] + a, blk.origin[1] + b, blk.origin[2] + c) * voxel_mm;
+          const auto [s, f] = sample(p);
+          const std::size_t li = static_cast<std::size_t>((a * B + b) * B + c);
+          blk.s[li] = static_cast<float>(std::clamp(s, -band_mm, band_mm));
+          blk.f[li] = static_cast<float>(f);
+        }
+  });
+  for (std::size_t n = 0; n < blocks.size(); ++n)
+    field.index.emplace(SweptField::key(blocks[n][0], blocks[n][1], blocks[n][2]), static_cast<std::uint32_t>(n));
+  return field;
+}
+
+SweptField unite_fields(const SweptField& a, const SweptField& b) {
+  if (a.blocks.empty()) return b;
+  if (b.blocks.empty()) return a;
+  if (a.voxel_mm != b.voxel_mm || a.band_mm != b.band_mm)
+    throw InputError("resection fields", "a union needs the same voxel and band");
+  constexpr int B = SweptField::kBlock;
+  std::vector<std::array<std::int32_t, 3>> keys;
+  for (const auto* fld : {&a, &b})
+    for (const auto& blk : fld->blocks) keys.push_back({floor_div(blk.origin[0], B), floor_div(blk.origin[1], B), floor_div(blk.origin[2], B)});
+  SweptField u = sample_field(keys, a.voxel_mm, a.band_mm, [&](const Eigen::Vector3d& p) {
+    const Eigen::Vector3d q = p / a.voxel_mm;
+    const std::int32_t i = static_cast<std::int32_t>(std::lround(q.x())), j = static_cast<std::int32_t>(std::lround(q.y())),
+                       k = static_cast<std::int32_t>(std::lround(q.z()));
+    const float fa = a.f_at(i, j, k);
+    return std::pair<double, double>{std::min(a.s_at(i, j, k), b.s_at(i, j, k)), std::isnan(fa) ? b.f_at(i, j, k) : fa};
+  });
+  u.margin_mm = std::max(a.margin_mm, b.margin_mm);
+  u.evaluations_femur = a.evaluations_femur + b.evaluations_femur;
+  u.evaluations_pelvis = a.evaluations_pelvis + b.evaluations_pelvis;
+  return u;
+}
+
 std::vector<VoxelRegion> label_regions(const SweptField& field) {
   constexpr int B = SweptField::kBlock;
   auto vkey = [](std::int32_t i, std::int32_t j, std::int32_t k) { return SweptField::key(i, j, k); };

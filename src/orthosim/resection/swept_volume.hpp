@@ -18,6 +18,8 @@
 // nothing is rasterised at a coarser resolution first.
 #include <array>
 #include <cstdint>
+#include <functional>
+#include <utility>
 #include <memory>
 #include <unordered_map>
 #include <vector>
@@ -92,6 +94,22 @@ struct SweptField {
   std::size_t inside_voxel_count() const;  ///< voxels with S < 0
   double evaluations_femur = 0, evaluations_pelvis = 0;  ///< exact distance queries made
 };
+
+/// The blocks (block coordinates: voxel index / kBlock) of the lattice of `voxel_mm` whose voxel
+/// centres cover `box`.
+std::vector<std::array<std::int32_t, 3>> blocks_covering(const Eigen::AlignedBox3d& box, double voxel_mm);
+
+/// A field sampled over the given blocks: `sample(p)` returns {S, F} at the voxel centre p
+/// (femur coordinates); S is clamped to the band. Blocks are sorted and filled in parallel, so
+/// the result is the same for any thread count. The seed method's closure, the sphericity goal
+/// and the test fixtures fill their fields through here.
+using FieldSample = std::function<std::pair<double, double>(const Eigen::Vector3d& p)>;
+SweptField sample_field(std::vector<std::array<std::int32_t, 3>> blocks, double voxel_mm, double band_mm,
+                        const FieldSample& sample);
+
+/// The union of two resection fields on the same lattice (same voxel and band): S = min(Sa, Sb)
+/// voxel by voxel, F from whichever field holds the voxel. InputError when the lattices differ.
+SweptField unite_fields(const SweptField& a, const SweptField& b);
 
 /// Samples S over every block that can hold a value inside the band. Deterministic for any
 /// thread count (blocks are independent; their order is sorted).
