@@ -20,6 +20,13 @@ bool add_registrar(const char* name, Registrar registrar);
 /// Calls every registrar, sorted by name, so that --help is deterministic.
 void register_all(CLI::App& root);
 
+/// Thrown by a command after its outputs are written, when the answer is complete but says
+/// "no" in a way scripts must see (e.g. `resect`: a target not reached, exit 3). main() returns
+/// `code`.
+struct ExitStatus {
+  int code = 0;
+};
+
 /// The subcommand `name` of `parent`, created with `description` if it does not exist yet.
 CLI::App& group(CLI::App& parent, const std::string& name, const std::string& description);
 

@@ -79,6 +79,8 @@ int main(int argc, char** argv) {
   orthosim::cli::register_all(app);
   try {
     app.parse(argc, argv);
+  } catch (const orthosim::cli::ExitStatus& s) {
+    return s.code;
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::CallForAllHelp& e) {

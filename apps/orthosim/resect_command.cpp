@@ -3,8 +3,10 @@
 #include <chrono>
 #include <cmath>
 #include <iostream>
+#include <limits>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "command.hpp"
 #include "hip_options.hpp"
@@ -12,6 +14,7 @@
 #include "orthosim/anatomy/landmarks.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/json_input.hpp"
 #include "orthosim/core/provenance.hpp"
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/io.hpp"
@@ -28,8 +31,94 @@ struct ResectArgs {
   HipFrameArgs frame;
   std::vector<std::string> targets;
   double margin = 0.5, voxel = 0.25, step = 0.25, threshold = 0.1;
+  double max_depth = 8.0;
+  std::string clock, min_neck_section, margin_from;
   bool quiet = false;
+  bool within_limits = false;
 };
+
+/// The registration's uncertainty at the head–neck junction from `orthosim register simulate`'s
+/// JSON or a `register study`'s study.json (FILE#EXPERIMENT when it holds several): the largest
+/// TRE p95 among the junction targets (all targets when none is named for the junction).
+struct RegistrationMargin {
+  double margin_mm = 0;
+  std::string description;
+};
+
+RegistrationMargin registration_margin_from(const std::string& spec) {
+  const auto hash = spec.rfind('#');
+  const std::string path = hash == std::string::npos ? spec : spec.substr(0, hash);
+  const std::string experiment = hash == std::string::npos ? "" : spec.substr(hash + 1);
+  const nlohmann::json doc = parse_json_input(read_file(path), path);
+  const std::string schema = doc.is_object() ? doc.value("schema", "") : "";
+  const nlohmann::json* results = nullptr;
+  std::string which;
+  if (schema.rfind("orthosim.register_simulate/", 0) == 0) {
+    results = &doc;
+    which = "register simulate";
+  } else if (schema.rfind("orthosim.register_study/", 0) == 0 && doc.contains("experiments") && doc["experiments"].is_array()) {
+    const auto& list = doc["experiments"];
+    std::string names;
+    for (const auto& e : list) {
+      const std::string n = e.value("name", "");
+      names += (names.empty() ? "" : ", ") + n;
+      if ((experiment.empty() && list.size() == 1) || n == experiment) results = &e;
+    }
+    if (!results)
+      throw InputError(path, experiment.empty() ? "holds " + std::to_string(list.size()) +
+                                                      " experiments; name one as FILE#NAME (" + names + ")"
+                                                : "has no experiment '" + experiment + "' (" + names + ")");
+    which = "study experiment " + (*results).value("name", "");
+  } else {
+    throw InputError(path, "is not the JSON of `orthosim register simulate` or `register study` (schema '" + schema + "')");
+  }
+  if (!results->contains("tre_by_target_mm") || !(*results)["tre_by_target_mm"].is_array() ||
+      (*results)["tre_by_target_mm"].empty())
+    throw InputError(path, "has no TRE per target (tre_by_target_mm)");
+  const bool default_targets = doc.contains("targets") && doc["targets"].is_object() &&
+                               doc["targets"].value("source", "").rfind("default: the head-neck junction", 0) == 0;
+  auto lower = [](std::string t) {
+    for (auto& c : t) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return t;
+  };
+  double junction = -1, any = -1;
+  std::vector<std::string> used;
+  for (const auto& t : (*results)["tre_by_target_mm"]) {
+    if (!t.is_object() || !t.contains("p95") || !t["p95"].is_number())
+      throw InputError(path, "a target of tre_by_target_mm has no numeric p95");
+    const double p95 = t["p95"].get<double>();
+    if (!(p95 >= 0) || !std::isfinite(p95)) throw InputError(path, "a TRE p95 is not a finite distance ≥ 0");
+    const std::string name = t.value("name", "");
+    any = std::max(any, p95);
+    if (default_targets || lower(name).find("junction") != std::string::npos) {
+      junction = std::max(junction, p95);
+      used.push_back(name);
+    }
+  }
+  RegistrationMargin m;
+  m.margin_mm = junction >= 0 ? junction : any;
+  m.description = fmt::format("TRE p95 {:.3f} mm at {} ({}, {})", m.margin_mm,
+                              junction >= 0 ? "the head-neck junction" : "the largest of all targets (none is named for "
+                                                                        "the junction)",
+                              which, path);
+  return m;
+}
+
+/// The library names the field it rejects; the user gave a flag.
+[[noreturn]] void rethrow_as_flag(const InputError& e) {
+  static const std::pair<const char*, const char*> kFlags[] = {
+      {"ResectionOptions::margin_mm", "--margin"},           {"ResectionOptions::voxel_mm", "--voxel"},
+      {"ResectionOptions::sweep_step_deg", "--step"},        {"ResectionLimits::max_depth_mm", "--max-depth"},
+      {"ResectionLimits::min_neck_section_mm2", "--min-neck-section"},
+      {"ResectionLimits::min_neck_section_fraction", "--min-neck-section"},
+      {"ResectionOptions::registration_margin_mm", "--margin-from"}};
+  const std::string what = e.what();
+  for (const auto& [field, flag] : kFlags) {
+    const std::string prefix = std::string(field) + ": ";
+    if (what.rfind(prefix, 0) == 0) throw InputError(flag, what.substr(prefix.size()));
+  }
+  throw e;
+}
 
 nlohmann::json box_json(const Eigen::AlignedBox3d& b) {
   return {{"min", {b.min().x(), b.min().y(), b.min().z()}}, {"max", {b.max().x(), b.max().y(), b.max().z()}}};
@@ -45,6 +134,37 @@ void run_resect(const ResectArgs& a) {
   o.margin_mm = a.margin;
   o.voxel_mm = a.voxel;
   o.sweep_step_deg = a.step;
+  o.limits.max_depth_mm = a.max_depth;
+  o.plan_within_limits = a.within_limits;
+  if (!a.clock.empty()) o.limits.clock_range_deg = resection::parse_clock_range(a.clock, "--clock");
+  if (!a.min_neck_section.empty()) {
+    const bool percent = a.min_neck_section.back() == '%';
+    const std::string number = percent ? a.min_neck_section.substr(0, a.min_neck_section.size() - 1) : a.min_neck_section;
+    std::size_t used = 0;
+    double v = std::numeric_limits<double>::quiet_NaN();
+    try {
+      v = std::stod(number, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != number.size() || !std::isfinite(v) || v < 0 || (percent && v >= 100))
+      throw InputError("--min-neck-section", "expected mm² (e.g. 600) or a percentage of the pre-operative section "
+                                             "(e.g. 80%), got '" + a.min_neck_section + "'");
+    if (percent) o.limits.min_neck_section_fraction = v / 100.0;
+    else o.limits.min_neck_section_mm2 = v;
+  }
+  std::optional<RegistrationMargin> registration;
+  if (!a.margin_from.empty()) {
+    registration = registration_margin_from(a.margin_from);
+    o.registration_margin_mm = registration->margin_mm;
+    o.registration_source = registration->description;
+  }
+  if (!a.quiet) o.progress = [](const std::string& line) { std::cerr << "orthosim: " << line << "\n"; };
+  try {
+    o.validate();
+  } catch (const InputError& e) {
+    rethrow_as_flag(e);
+  }
   if (!(a.threshold >= 0) || !std::isfinite(a.threshold)) throw InputError("--threshold", "must be ≥ 0 mm");
   o.rom.search.threshold_mm = a.threshold;
   if (a.mode == "exact") o.rom.mode = collision::NarrowPhase::exact;
@@ -88,15 +208,56 @@ void run_resect(const ResectArgs& a) {
                        {"threshold_mm", a.threshold}, {"mode", a.mode},
                        {"targets", a.targets},     {"side", anatomy::to_string(hip.frames.side)}, {"units", a.units},
                        {"carve_max_edge_mm", o.carve.max_edge_mm}};
+  doc["parameters"]["limits"] = {
+      {"max_depth_mm", o.limits.max_depth_mm},
+      {"clock", a.clock.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.clock)},
+      {"min_neck_section_mm2", opt_json(o.limits.min_neck_section_mm2)},
+      {"min_neck_section_fraction", opt_json(o.limits.min_neck_section_fraction)}};
   doc["method"] = a.method;
+  doc["reached"] = plan.reached;
+  doc["stopped_by"] = plan.stopped_by;
+  // The removed volume is the femur's volume before less after (mesh volumes); the regions'
+  // level-set meshes add up to nearly the same (a check on the carve).
   doc["total_volume_mm3"] = plan.total_volume_mm3;
+  doc["level_set_volume_mm3"] = plan.level_set_volume_mm3;
+  doc["registration_margin"] =
+      registration ? nlohmann::json{{"margin_mm", registration->margin_mm},
+                                    {"source", registration->description},
+                                    {"volume_mm3", plan.registration_volume_mm3},
+                                    {"note", "the part of the motion targets' resection removed only because of the "
+                                             "registration margin (voxel count)"}}
+                   : nlohmann::json(nullptr);
+  if (plan.sphericity) {
+    const auto& sp = *plan.sphericity;
+    nlohmann::json ranges = nlohmann::json::array();
+    for (const auto& [from, to] : sp.clock_ranges_deg)
+      ranges.push_back({{"from", rom::clock_text(from / 30.0)}, {"to", rom::clock_text(std::fmod(to, 360.0) / 30.0)},
+                        {"from_deg", from}, {"to_deg", to}});
+    doc["sphericity"] = {{"target_deg", sp.target_deg}, {"clock_ranges", ranges},
+                         {"before_max_deg", opt_json(sp.before_max_deg)}, {"after_max_deg", opt_json(sp.after_max_deg)},
+                         {"reached", sp.reached}};
+  }
+  {
+    nlohmann::json per_clock = nlohmann::json::array();
+    for (std::size_t i = 0; i < plan.alpha_clock_deg.size(); ++i) {
+      auto value = [&](const std::vector<double>& v) {
+        return i < v.size() && std::isfinite(v[i]) ? nlohmann::json(v[i]) : nlohmann::json(nullptr);
+      };
+      per_clock.push_back({{"clock", rom::clock_text(plan.alpha_clock_deg[i] / 30.0)},
+                           {"clock_deg", plan.alpha_clock_deg[i]},
+                           {"before_deg", value(plan.alpha_before_per_clock_deg)},
+                           {"after_deg", value(plan.alpha_after_per_clock_deg)}});
+    }
+    doc["alpha_per_clock"] = per_clock;
+  }
   doc["messages"] = plan.messages;
   doc["targets"] = nlohmann::json::array();
   for (const auto& s : plan.sweeps)
     doc["targets"].push_back({{"motion", s.target.motion}, {"target_deg", s.target.angle_deg},
                               {"pathologic_deg", s.pathologic_deg},
                               {"pathologic_deg_seed_steps", s.pathologic_step_deg},
-                              {"needs_resection", s.needs_resection}, {"poses", s.poses}});
+                              {"needs_resection", s.needs_resection}, {"poses", s.poses},
+                              {"swept_to_deg", s.swept_to_deg}, {"needed_depth_mm", s.needed_depth_mm}});
   // Regions below half a cubic millimetre are slivers of the level set, not bone a surgeon would
   // remove: they are counted in one line, not listed (their volume stays in the total).
   constexpr double kSliverMm3 = 0.5;
@@ -209,6 +370,18 @@ void run_resect(const ResectArgs& a) {
     std::cout << "\n";
     std::cout << fmt::format("neck area {:.1f} → {:.1f} mm²; {:.0f} ms\n", plan.neck_area_before_mm2,
                              plan.neck_area_after_mm2, total_ms);
+    if (registration)
+      std::cout << fmt::format("registration margin {:.2f} mm ({}): {:.1f} mm³ of the resection\n", registration->margin_mm,
+                               registration->description, plan.registration_volume_mm3);
+  }
+  if (!plan.reached) {
+    // Outputs are written: the plan is the best within the limits, but scripts must see that it
+    // falls short (exit 3, documented in docs/resection.md).
+    std::cerr << "orthosim: not reached: "
+              << (plan.stopped_by.empty() ? std::string("the resected femur falls short of a target")
+                                          : "stopped by the limit(s) " + fmt::format("{}", fmt::join(plan.stopped_by, ", ")))
+              << " (exit 3; see resection.json)\n";
+    throw ExitStatus{3};
   }
 }
 
@@ -219,13 +392,26 @@ void register_resect(CLI::App& root) {
   cmd->add_option("--pelvis", a->pelvis, "Pelvis mesh (STL/OBJ/PLY/VTP, mm)")->required();
   cmd->add_option("--femur", a->femur, "Femur mesh")->required();
   cmd->add_option("--landmarks", a->landmarks, "Landmarks (.mrk.json or name,x,y,z CSV)")->required();
-  cmd->add_option("--target", a->targets, "MOTION:ANGLE to restore, e.g. ir90:14 (repeatable)")->required();
+  cmd->add_option("--target", a->targets,
+                  "MOTION:ANGLE to restore, e.g. ir90:14, or alpha:ANGLE for the head's sphericity, e.g. alpha:50 "
+                  "(repeatable: the union reaches each)")
+      ->required();
   cmd->add_option("--method", a->method, "volume (level sets, default) or seed (the dissertation's point cloud)");
   cmd->add_option("--margin", a->margin, "Safety margin around the pelvis (mm, volume method)");
   cmd->add_option("--voxel", a->voxel, "Level-set voxel (mm)");
   cmd->add_option("--step", a->step, "Largest angular step of the volume sweep (deg)");
   cmd->add_option("--threshold", a->threshold, "Touching threshold of the collision test (mm)");
   cmd->add_option("--mode", a->mode, "Narrow phase of the ROM search: exact or seed");
+  cmd->add_option("--max-depth", a->max_depth, "Deepest cut below the femur's surface (mm, default 8)");
+  cmd->add_option("--clock", a->clock, "Clock range about the neck axis where bone may be removed, e.g. 11:00-3:30 "
+                                       "(12 superior, 3 anterior on both sides; default: all)");
+  cmd->add_option("--min-neck-section", a->min_neck_section,
+                  "Smallest neck cross-section to leave: mm² (e.g. 600) or a percentage of today's (e.g. 80%)");
+  cmd->add_flag("--within-limits", a->within_limits,
+                "When a target is not reachable within the limits, plan up to them (default: plan nothing, exit 3)");
+  cmd->add_option("--margin-from", a->margin_from,
+                  "Add the registration's TRE p95 at the head-neck junction to the margin: the JSON of `register "
+                  "simulate` or a `register study` study.json (FILE#EXPERIMENT)");
   add_hip_frame_options(*cmd, a->frame);
   add_units_option(*cmd, a->units);
   cmd->add_option("--out", a->out, "Output directory")->required();

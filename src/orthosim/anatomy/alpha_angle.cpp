@@ -418,9 +418,16 @@ AlphaAngleResult measure_alpha_angle(const mesh::TriangleMesh& femur,
       result.clocks.push_back({static_cast<double>(h), e.alpha_deg, e});
       consider(h * 30.0, e);
     }
-    for (double c = 0.0; c < 360.0 - 1e-9; c += options.sweep_step_deg) {
-      if (std::fmod(c, 30.0) == 0.0) continue;
-      consider(c, exit_at(c));
+    for (int k = 0;; ++k) {
+      const double c = k * options.sweep_step_deg;
+      if (c >= 360.0 - 1e-9) break;
+      if (std::fmod(c, 30.0) == 0.0) {
+        result.sweep.push_back(result.clocks[static_cast<std::size_t>(std::lround(c / 30.0))]);
+        continue;
+      }
+      const ProfileExit e = exit_at(c);
+      result.sweep.push_back({c / 30.0, e.alpha_deg, e});
+      consider(c, e);
     }
   }
   if (!std::isfinite(result.max_alpha_deg)) result.max_alpha_deg = std::nan("");

@@ -126,6 +126,9 @@ struct AlphaAngleResult {
   double threshold_mm = 0.0;       ///< the exit threshold used (beyond the radius)
   std::string threshold_source;    ///< how it was chosen, one line
   std::vector<ClockAlpha> clocks;  ///< 12:00, 1:00, …, 11:00 (or the one requested)
+  /// Every clock of the sweep for the maximum, every `sweep_step_deg` from 12:00 (empty when
+  /// one clock was requested).
+  std::vector<ClockAlpha> sweep;
   double max_alpha_deg = 0.0;      ///< over the fine sweep (and the listed clocks)
   double max_clock_h = 0.0;
   ProfileExit max_exit;            ///< the details at the maximum

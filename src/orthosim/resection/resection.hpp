@@ -11,10 +11,18 @@
 //    cone's hollow bottom (Fig. 5-15), a ball-pivoting surface (Open3D) smoothed (Fig. 5-17);
 //    its enclosed volume (generalised winding number, so holes of the ball-pivoting surface do
 //    not leak) is what is removed.
+//  - sphericity (`alpha:ANGLE`, sphericity.hpp): the bone outside the head's best-fit sphere and
+//    its tangent cone over the clock range where the alpha angle exceeds the target; combined
+//    with motion targets it is united with their volume.
 // θp is the current ROM of the motion (the last free angle of the refined search); a target at
 // or below it needs no resection (empty result, volume 0, a message).
+// A surgeon's limits bound every plan (ResectionLimits): the depth below the original surface,
+// a clock range, a minimum neck section. A plan that meets a limit is cut back to it and says
+// which limit stopped it; a target not reached is `reached == false`, never a silent success.
+#include <functional>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -33,13 +41,32 @@ enum class Method { volume, seed };
 Method parse_method(const std::string& text, const std::string& source = "--method");
 std::string to_string(Method method);
 
-/// A motion and the angle to restore, "ir90:14".
+/// A motion and the angle to restore, "ir90:14"; or the alpha angle to restore, "alpha:50".
 struct Target {
-  std::string motion;
+  std::string motion;  ///< a built-in motion, or "alpha" (the sphericity goal)
   double angle_deg = 0;
+  bool sphericity() const { return motion == "alpha"; }
 };
-/// Parses "name:angle" (a built-in motion, a finite angle). InputError(source) otherwise.
+/// Parses "name:angle" (a built-in motion and a finite angle, or "alpha" and 30–90°).
+/// InputError(source) otherwise.
 Target parse_target(const std::string& text, const std::string& source = "--target");
+
+/// The limits a surgeon sets. A plan reaching one is cut back to it (ResectionPlan::stopped_by).
+struct ResectionLimits {
+  /// Deepest cut below the original femur surface (mm). A cam lesion is 2–5 mm high; resections
+  /// beyond about 30 % of the neck's diameter weaken the neck (Mardones et al. 2005).
+  double max_depth_mm = 8.0;
+  /// Clock range (degrees, 0 = 12:00, 90 = 3:00, [from, to] clockwise; `to` may exceed 360)
+  /// about the neck axis outside which nothing is removed. Unset: the whole clock.
+  std::optional<std::pair<double, double>> clock_range_deg;
+  /// Smallest neck cross-section left (mm²), and as a fraction of the pre-operative one; the
+  /// larger of the two applies. Unset: no limit.
+  std::optional<double> min_neck_section_mm2;
+  std::optional<double> min_neck_section_fraction;
+};
+
+/// Parses a clock range "11:00-3:30" (hours:minutes, clockwise from the first to the second).
+std::pair<double, double> parse_clock_range(const std::string& text, const std::string& source = "--clock");
 
 struct ResectionOptions {
   Method method = Method::volume;
@@ -51,6 +78,19 @@ struct ResectionOptions {
   CarveOptions carve;
   rom::RomOptions rom;         ///< the ROM search used before and after (closed loop)
   bool closed_loop_all_six = true;  ///< also re-simulate the six §5.2 movements
+  ResectionLimits limits;
+  /// A target the limits cannot reach: false (default) plans nothing and says so at once;
+  /// true plans up to the limit.
+  bool plan_within_limits = false;
+  /// Added to margin_mm for the motion targets: the registration's uncertainty at the head–neck
+  /// junction (a study's TRE p95, chapter 4), so that the cut holds where the robot really is.
+  double registration_margin_mm = 0;
+  std::string registration_source;  ///< where that margin came from (reported)
+  /// Progress lines of a long plan (stages, the neck-section search); none when empty.
+  std::function<void(const std::string&)> progress;
+
+  /// InputError naming the field (e.g. "ResectionOptions::voxel_mm") for a value out of range.
+  void validate() const;
 };
 
 struct Region {
@@ -70,6 +110,11 @@ struct TargetSweep {
   double pathologic_step_deg = 0;  ///< the dissertation's ROM (1° steps)
   bool needs_resection = false;
   std::size_t poses = 0;
+  /// The angle the sweep really goes to: the target, or less when the depth limit stopped it.
+  double swept_to_deg = 0;
+  /// Deepest reach of the pelvis into the femur over the sweep plus the margin (mm): the cut's
+  /// depth the target needs.
+  double needed_depth_mm = 0;
 };
 
 struct ClosedLoopRow {
@@ -82,12 +127,33 @@ struct ClosedLoopRow {
   bool reached() const { return !target_deg || after_deg >= *target_deg - 0.5; }
 };
 
+/// The sphericity goal's outcome: alpha per clock before and after, in the pre-operative sphere.
+struct SphericityOutcome {
+  double target_deg = 0;
+  std::vector<std::pair<double, double>> clock_ranges_deg;  ///< where the goal cut (may be empty)
+  std::optional<double> before_max_deg, after_max_deg;
+  bool reached = false;  ///< after_max ≤ target + 2° (the measurement's resolution at a cut)
+};
+
 struct ResectionPlan {
   Method method = Method::volume;
   ResectionOptions options;
   std::vector<TargetSweep> sweeps;
   std::vector<std::string> messages;
+  /// Every target reached (motions within 0.5°, alpha within 2°) within the limits.
+  bool reached = true;
+  /// The limits that cut the plan back: "max-depth", "clock", "min-neck-section".
+  std::vector<std::string> stopped_by;
+  /// The removed volume: the femur's mesh volume before − after (what the surgeon removes).
   double total_volume_mm3 = 0;
+  double level_set_volume_mm3 = 0;  ///< the regions' meshes together (≈ total; a check)
+  /// Of the total, the part removed only because of the registration margin (voxel count of
+  /// the motion targets' field; 0 without a registration margin).
+  double registration_volume_mm3 = 0;
+  std::optional<SphericityOutcome> sphericity;
+  /// The alpha angle per clock before and after (pre-operative sphere; 48 positions), empty
+  /// when the head or neck could not be measured.
+  std::vector<double> alpha_clock_deg, alpha_before_per_clock_deg, alpha_after_per_clock_deg;
   std::vector<Region> regions;
   mesh::TriangleMesh resection;       ///< all regions (empty when nothing is removed)
   mesh::TriangleMesh femur_resected;  ///< the femur carved (the input femur when empty)
