@@ -65,6 +65,7 @@ figure {{ margin: 0.5rem 0 1rem; }} figcaption {{ font-size: 0.9rem; color: #444
 canvas {{ border: 1px solid #ccc; cursor: grab; max-width: 100%; }}
 .swatch {{ display: inline-block; width: 0.8rem; height: 0.8rem; margin: 0 0.25rem 0 0.6rem; vertical-align: middle; }}
 .note {{ color: #555; font-size: 0.9rem; }} .warn {{ color: #a33; }}
+.banner {{ border: 2px solid #a33; background: #fdecea; padding: 0.6rem 0.8rem; }}
 .charts {{ display: flex; flex-wrap: wrap; gap: 1rem; }}
 nav ul {{ columns: 2; }}
 </style></head><body>

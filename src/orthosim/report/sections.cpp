@@ -18,6 +18,7 @@
 #include "orthosim/report/json_tables.hpp"
 #include "orthosim/report/svg.hpp"
 #include "orthosim/report/viewer.hpp"
+#include "orthosim/resection/metrics.hpp"
 #include "orthosim/rom/rom_output.hpp"
 
 namespace orthosim::report {
@@ -459,12 +460,99 @@ ViewerFocus joint_focus(const nlohmann::json& resection, const mesh::TriangleMes
   return f;
 }
 
+// The "metrics" object of resection.json (resection/metrics.hpp): before/after pairs.
+std::string resection_pair_cell(const nlohmann::json& pair, const char* which) {
+  return pair.is_object() ? format_number(number(pair, which)) : "—";
+}
+
+std::string resection_mm(double v) { return std::isfinite(v) ? fmt::format("{:.1f}", v) : "—"; }
+
+// Safety and shape rows from "metrics": alpha, offsets, neck sections, depth.
+std::vector<std::vector<std::string>> resection_metric_rows(const nlohmann::json& m) {
+  std::vector<std::vector<std::string>> rows;
+  auto pair_row = [&](const std::string& label, const nlohmann::json& pair) {
+    rows.push_back({label, resection_pair_cell(pair, "before"), resection_pair_cell(pair, "after")});
+  };
+  auto at = [](const nlohmann::json& j, const char* key) -> const nlohmann::json& {
+    static const nlohmann::json none;
+    return j.is_object() && j.contains(key) ? j[key] : none;
+  };
+  const auto& alpha = at(m, "alpha");
+  if (alpha.is_object()) {
+    const auto& clock = at(alpha, "max_clock");
+    pair_row(fmt::format("alpha angle, maximum (deg; at {} → {})", clock.is_object() ? clock.value("before", std::string("?")) : "?",
+                         clock.is_object() && clock["after"].is_string() ? clock["after"].get<std::string>() : "?"),
+             at(alpha, "max_deg"));
+  }
+  const auto& ant = at(m, "anterior");
+  if (ant.is_object()) {
+    pair_row("alpha angle at 3:00, anterior (deg)", at(ant, "alpha_deg"));
+    pair_row("head–neck offset at 3:00 (mm)", at(ant, "offset_mm"));
+    pair_row("offset ratio at 3:00 (Eijer: ≈ 0.21 normal, 0.13 impinging)", at(ant, "offset_ratio"));
+  }
+  const auto& ns = at(m, "neck_sections");
+  if (ns.is_object()) {
+    const auto& j = at(ns, "at_junction");
+    pair_row(fmt::format("neck section at the junction, {} mm from the head centre (mm²)", resection_mm(number(j, "distance_mm"))),
+             at(j, "area_mm2"));
+    const auto& mins = at(ns, "minimum_beyond_junction");
+    if (mins.is_object()) {
+      const auto& b = at(mins, "before");
+      const auto& a = at(mins, "after");
+      rows.push_back({fmt::format("smallest neck section beyond the junction (mm²; at {} → {} mm)", resection_mm(number(b, "distance_mm")),
+                                  resection_mm(number(a, "distance_mm"))),
+                      resection_pair_cell(at(b, "area_mm2"), "before"), resection_pair_cell(at(a, "area_mm2"), "after")});
+    }
+    int k = 1;
+    for (const auto& r : at(ns, "at_regions").is_array() ? at(ns, "at_regions") : nlohmann::json::array()) {
+      pair_row(fmt::format("neck section through region {}, {} mm (mm²)", k++, resection_mm(number(r, "distance_mm"))), at(r, "area_mm2"));
+    }
+  }
+  const auto& depth = at(m, "depth");
+  if (depth.is_object())
+    rows.push_back({"deepest cut below the original surface (mm)", "0", format_number(number(depth, "max_mm"))});
+  return rows;
+}
+
+// Alpha angle per clock position, before and after, as a line over the clock (12:00 → 11:30).
+std::string resection_alpha_chart(const nlohmann::json& m) {
+  if (!m.contains("clocks") || !m["clocks"].is_array() || m["clocks"].empty()) return "";
+  std::vector<double> xs;
+  Series before{"before", {}}, after{"after", {}};
+  for (const auto& c : m["clocks"]) {
+    xs.push_back(number(c, "clock_h", std::nan("")));
+    const auto& a = c.contains("alpha_deg") ? c["alpha_deg"] : nlohmann::json();
+    before.values.push_back(number(a, "before"));
+    after.values.push_back(number(a, "after"));
+  }
+  return "<figure>" +
+         svg_line_chart(xs, {before, after}, "clock position (hours: 0 = 12 superior, 3 anterior, 6 inferior, 9 posterior)",
+                        {.title = "Alpha angle per clock position, before and after the resection", .y_label = "alpha (deg)"}) +
+         "<figcaption>Nötzli's alpha angle in radial planes about the pre-operative neck axis, both femurs measured "
+         "in the pre-operative head sphere.</figcaption></figure>";
+}
+
 // Resection plan (`orthosim resect`): regions, closed loop, safety numbers and a 3-D view of the
-// resection volume on the femur.
+// resection on the femur (the depth map when femur_resected_depth.ply is there). A plan whose
+// target is not reached says so first.
 Section resection_section(OutputDocument& doc, const fs::path& root, ReportContext& context) {
   doc.used = true;
   const auto& j = doc.json;
-  std::string html = html_paragraph(fmt::format(
+  std::string html;
+  std::vector<std::string> short_rows;
+  for (const auto& c : j.value("closed_loop", nlohmann::json::array()))
+    if (c.is_object() && c.contains("reached") && c["reached"].is_boolean() && !c["reached"].get<bool>())
+      short_rows.push_back(fmt::format("{} reaches {}° of the target {}°", rom::movement_title(c.value("motion", "")),
+                                       format_number(number(c, "after_deg")), format_number(number(c, "target_deg"))));
+  const bool not_reached = (j.contains("reached") && j["reached"].is_boolean() && !j["reached"].get<bool>()) || !short_rows.empty();
+  if (not_reached) {
+    std::string list;
+    for (const auto& r : short_rows) list += (list.empty() ? "" : "; ") + r;
+    html += "<p class=\"warn banner\" id=\"resection-not-reached\"><strong>Target not reached.</strong> " +
+            escape_xml(list.empty() ? "The plan does not reach its target (resection.json: reached = false)." : list + ".") +
+            " This plan is not a solution; see the messages below.</p>";
+  }
+  html += html_paragraph(fmt::format(
       "Method: {}. Total resection volume {} mm³ in {} region(s).", j.value("method", "?"),
       format_number(number(j, "total_volume_mm3")), j.value("regions", nlohmann::json::array()).size()));
   for (const auto& m : j.value("messages", nlohmann::json::array()))
@@ -482,38 +570,87 @@ Section resection_section(OutputDocument& doc, const fs::path& root, ReportConte
   }
   if (!regions.empty()) html += html_table({"region", "volume (mm³)", "max depth (mm)", "clock"}, regions, "resection-regions");
   std::vector<std::vector<std::string>> loop;
+  bool any_reached_key = false;
+  for (const auto& c : j.value("closed_loop", nlohmann::json::array()))
+    any_reached_key = any_reached_key || (c.is_object() && c.contains("reached") && c["reached"].is_boolean());
   for (const auto& c : j.value("closed_loop", nlohmann::json::array())) {
-    loop.push_back({rom::movement_title(c.value("motion", "")), format_number(number(c, "target_deg")),
-                    format_number(number(c, "before_deg")), format_number(number(c, "after_deg"))});
+    std::vector<std::string> row{rom::movement_title(c.value("motion", "")), format_number(number(c, "target_deg")),
+                                 format_number(number(c, "before_deg")), format_number(number(c, "after_deg"))};
+    if (any_reached_key)
+      row.push_back(c.contains("reached") && c["reached"].is_boolean() ? (c["reached"].get<bool>() ? "yes" : "NO") : "—");
+    loop.push_back(row);
   }
   if (!loop.empty()) {
-    html += "<h3>Closed loop: ROM re-simulated on the resected femur</h3>" +
-            html_table({"movement", "target (deg)", "before (deg)", "after (deg)"}, loop, "resection-closed-loop");
+    std::vector<std::string> headers{"movement", "target (deg)", "before (deg)", "after (deg)"};
+    if (any_reached_key) headers.push_back("target reached");
+    html += "<h3>Closed loop: ROM re-simulated on the resected femur</h3>" + html_table(headers, loop, "resection-closed-loop");
   }
+  const bool has_metrics = j.contains("metrics") && j["metrics"].is_object();
   std::vector<std::vector<std::string>> safety;
-  for (const char* key : {"alpha_deg", "neck_area_mm2"}) {
-    if (j.contains(key) && j[key].is_object()) {
-      safety.push_back({key == std::string("alpha_deg") ? "alpha angle (deg)" : "minimum neck cross-section (mm²)",
-                        format_number(number(j[key], "before")), format_number(number(j[key], "after"))});
+  if (has_metrics) {
+    safety = resection_metric_rows(j["metrics"]);
+  } else {  // resection.json written before the metrics
+    for (const char* key : {"alpha_deg", "neck_area_mm2"}) {
+      if (j.contains(key) && j[key].is_object()) {
+        safety.push_back({key == std::string("alpha_deg") ? "alpha angle (deg)" : "minimum neck cross-section (mm²)",
+                          format_number(number(j[key], "before")), format_number(number(j[key], "after"))});
+      }
+    }
+    if (j.contains("alpha_at_resection_deg") && j["alpha_at_resection_deg"].is_object()) {
+      const auto& a = j["alpha_at_resection_deg"];
+      safety.push_back({fmt::format("alpha angle at {} o'clock (deg)", a.value("clock", "?")),
+                        format_number(number(a, "before")), format_number(number(a, "after"))});
     }
   }
-  if (j.contains("alpha_at_resection_deg") && j["alpha_at_resection_deg"].is_object()) {
-    const auto& a = j["alpha_at_resection_deg"];
-    safety.push_back({fmt::format("alpha angle at {} o'clock (deg)", a.value("clock", "?")),
-                      format_number(number(a, "before")), format_number(number(a, "after"))});
+  if (!safety.empty()) html += "<h3>Safety and shape</h3>" + html_table({"", "before", "after"}, safety, "resection-safety");
+  if (has_metrics) {
+    const auto& m = j["metrics"];
+    html += resection_alpha_chart(m);
+    if (m.contains("unchanged_by_construction") && m["unchanged_by_construction"].is_array() &&
+        !m["unchanged_by_construction"].empty()) {
+      std::string items;
+      for (const auto& u : m["unchanged_by_construction"])
+        if (u.is_string()) items += "<li>" + escape_xml(u.get<std::string>()) + "</li>";
+      html += "<p>Figures that cannot change by construction:</p><ul id=\"resection-unchanged\">" + items + "</ul>";
+    }
   }
-  if (!safety.empty()) html += html_table({"", "before", "after"}, safety, "resection-safety");
   if (context.include_3d) {
     const fs::path dir = (root / doc.relative_path).parent_path();
     const auto femur = load_mesh(resolve("femur_resected.stl", root, dir));
     const auto volume = load_mesh(resolve("resection.stl", root, dir));
-    if (femur && volume && !volume->triangles.empty()) {
+    std::optional<resection::DepthMesh> depth;
+    if (const auto path = resolve("femur_resected_depth.ply", root, dir)) {
+      try {
+        depth = resection::read_depth_ply(*path);
+      } catch (const Error&) {
+        depth.reset();  // the plain view below
+      }
+    }
+    const std::string id = j.value("method", "volume") == "volume" ? "resection-view" : "resection-view-" + j.value("method", "");
+    if (depth && !depth->mesh.triangles.empty()) {
+      double max_depth = 0;
+      for (float d : depth->depth_mm) max_depth = std::max(max_depth, static_cast<double>(d));
+      ViewerMesh v{"resected femur, coloured by depth", &depth->mesh, Eigen::Isometry3d::Identity(), {0.86f, 0.80f, 0.70f, 1.0f}, {}};
+      v.vertex_rgb.reserve(depth->depth_mm.size());
+      for (float d : depth->depth_mm) v.vertex_rgb.push_back(resection::depth_colour(d, max_depth));
+      const auto shallow = resection::depth_colour(1e-2, 1.0), deep = resection::depth_colour(max_depth, max_depth);
+      ++context.viewers;
+      html += "<h3>Depth of the resection on the femur</h3>" +
+              viewer_figure(id,
+                            fmt::format("Resected femur coloured by the depth of the cut below the original surface: bone "
+                                        "colour untouched, yellow just below, dark red at the deepest {} mm (femur coordinates)",
+                                        format_number(max_depth)),
+                            {v}, {}, volume && !volume->triangles.empty() ? std::optional<ViewerFocus>(joint_focus(j, *volume)) : std::nullopt) +
+              fmt::format("<p class=\"note\" id=\"resection-depth-legend\"><span class=\"swatch\" style=\"background:rgb({},{},{})\"></span>0 mm "
+                          "<span class=\"swatch\" style=\"background:rgb({},{},{})\"></span>{} mm</p>",
+                          int(shallow[0] * 255), int(shallow[1] * 255), int(shallow[2] * 255), int(deep[0] * 255), int(deep[1] * 255),
+                          int(deep[2] * 255), format_number(max_depth));
+    } else if (femur && volume && !volume->triangles.empty()) {
       ++context.viewers;
       html += "<h3>Resection volume on the femur</h3>" +
-              viewer_figure(j.value("method", "volume") == "volume" ? "resection-view" : "resection-view-" + j.value("method", ""),
-                            "Resected femur (blue) and the bone to remove (red), femur coordinates",
-                            {{"resected femur", &*femur, Eigen::Isometry3d::Identity(), {0.55f, 0.72f, 0.92f, 1.0f}},
-                             {"resection volume", &*volume, Eigen::Isometry3d::Identity(), {0.9f, 0.2f, 0.15f, 1.0f}}},
+              viewer_figure(id, "Resected femur (blue) and the bone to remove (red), femur coordinates",
+                            {{"resected femur", &*femur, Eigen::Isometry3d::Identity(), {0.55f, 0.72f, 0.92f, 1.0f}, {}},
+                             {"resection volume", &*volume, Eigen::Isometry3d::Identity(), {0.9f, 0.2f, 0.15f, 1.0f}, {}}},
                             {}, joint_focus(j, *volume));
     }
   }

@@ -46,10 +46,10 @@ function orthosimViewer(canvasId, scene) {
   const compile = (type, src) => { const s = gl.createShader(type); gl.shaderSource(s, src); gl.compileShader(s); return s; };
   const program = (vs, fs) => { const p = gl.createProgram(); gl.attachShader(p, compile(gl.VERTEX_SHADER, vs)); gl.attachShader(p, compile(gl.FRAGMENT_SHADER, fs)); gl.linkProgram(p); return p; };
   const meshProgram = program(
-    'attribute vec3 p; attribute vec3 n; uniform mat4 mvp; uniform mat4 mv; varying vec3 vn;' +
-    'void main(){ vn = mat3(mv) * n; gl_Position = mvp * vec4(p, 1.0); }',
-    'precision mediump float; varying vec3 vn; uniform vec4 colour;' +
-    'void main(){ vec3 nn = normalize(vn); float l = 0.25 + 0.75 * abs(nn.z); gl_FragColor = vec4(colour.rgb * l, colour.a); }');
+    'attribute vec3 p; attribute vec3 n; attribute vec3 c; uniform mat4 mvp; uniform mat4 mv; varying vec3 vn; varying vec3 vc;' +
+    'void main(){ vn = mat3(mv) * n; vc = c; gl_Position = mvp * vec4(p, 1.0); }',
+    'precision mediump float; varying vec3 vn; varying vec3 vc; uniform vec4 colour;' +
+    'void main(){ vec3 nn = normalize(vn); float l = 0.25 + 0.75 * abs(nn.z); gl_FragColor = vec4(vc * l, colour.a); }');
   const pointProgram = program(
     'attribute vec3 p; uniform mat4 mvp; uniform float size; void main(){ gl_Position = mvp * vec4(p, 1.0); gl_PointSize = size; }',
     'precision mediump float; uniform vec4 colour; void main(){ gl_FragColor = colour; }');
@@ -64,7 +64,10 @@ function orthosimViewer(canvasId, scene) {
       const nx = uy * vz - uz * vy, ny = uz * vx - ux * vz, nz = ux * vy - uy * vx;
       for (const k of [a, b, c]) { nrm[k] += nx; nrm[k + 1] += ny; nrm[k + 2] += nz; }
     }
-    return {pb: buffer(gl.ARRAY_BUFFER, pos), nb: buffer(gl.ARRAY_BUFFER, nrm), ib: buffer(gl.ELEMENT_ARRAY_BUFFER, idx), count: idx.length, colour: m.rgba};
+    // Per-vertex colours when given (a depth map), else the mesh's colour at every vertex.
+    let col = m.colors ? decode(m.colors, Float32Array) : null;
+    if (!col || col.length !== pos.length) { col = new Float32Array(pos.length); for (let i = 0; i < pos.length; i += 3) { col[i] = m.rgba[0]; col[i + 1] = m.rgba[1]; col[i + 2] = m.rgba[2]; } }
+    return {pb: buffer(gl.ARRAY_BUFFER, pos), nb: buffer(gl.ARRAY_BUFFER, nrm), cb: buffer(gl.ARRAY_BUFFER, col), ib: buffer(gl.ELEMENT_ARRAY_BUFFER, idx), count: idx.length, colour: m.rgba};
   });
   const points = scene.points.map(s => ({pb: buffer(gl.ARRAY_BUFFER, decode(s.positions, Float32Array)), count: decode(s.positions, Float32Array).length / 3, colour: s.rgba, size: s.size}));
   let yaw = 0.6, pitch = 0.3, distance = scene.radius * 2.2;
@@ -83,16 +86,17 @@ function orthosimViewer(canvasId, scene) {
     gl.clearColor(1, 1, 1, 1); gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT); gl.enable(gl.DEPTH_TEST);
     const mv = view(), mvp = mul(perspective(0.8, canvas.width / canvas.height, scene.radius * 0.05, scene.radius * 20), mv);
     gl.useProgram(meshProgram);
-    const pl = gl.getAttribLocation(meshProgram, 'p'), nl = gl.getAttribLocation(meshProgram, 'n');
+    const pl = gl.getAttribLocation(meshProgram, 'p'), nl = gl.getAttribLocation(meshProgram, 'n'), cl = gl.getAttribLocation(meshProgram, 'c');
     gl.uniformMatrix4fv(gl.getUniformLocation(meshProgram, 'mvp'), false, mvp);
     gl.uniformMatrix4fv(gl.getUniformLocation(meshProgram, 'mv'), false, mv);
     for (const m of meshes) {
       gl.uniform4fv(gl.getUniformLocation(meshProgram, 'colour'), m.colour);
       gl.bindBuffer(gl.ARRAY_BUFFER, m.pb); gl.enableVertexAttribArray(pl); gl.vertexAttribPointer(pl, 3, gl.FLOAT, false, 0, 0);
       gl.bindBuffer(gl.ARRAY_BUFFER, m.nb); gl.enableVertexAttribArray(nl); gl.vertexAttribPointer(nl, 3, gl.FLOAT, false, 0, 0);
+      gl.bindBuffer(gl.ARRAY_BUFFER, m.cb); gl.enableVertexAttribArray(cl); gl.vertexAttribPointer(cl, 3, gl.FLOAT, false, 0, 0);
       gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, m.ib); gl.drawElements(gl.TRIANGLES, m.count, gl.UNSIGNED_INT, 0);
     }
-    gl.disableVertexAttribArray(nl);
+    gl.disableVertexAttribArray(nl); gl.disableVertexAttribArray(cl);
     gl.useProgram(pointProgram);
     const ppl = gl.getAttribLocation(pointProgram, 'p');
     gl.uniformMatrix4fv(gl.getUniformLocation(pointProgram, 'mvp'), false, mvp);
@@ -155,9 +159,16 @@ std::string viewer_figure(const std::string& id, const std::string& caption,
         for (int c = 0; c < 3; ++c) indices.push_back(static_cast<std::uint32_t>(t[static_cast<std::size_t>(c)]));
       }
     }
-    data += fmt::format("{}{{\"name\":\"{}\",\"rgba\":{},\"positions\":\"{}\",\"indices\":\"{}\"}}", k ? "," : "",
+    std::string colours;
+    if (m.mesh && !m.vertex_rgb.empty() && m.vertex_rgb.size() == m.mesh->vertices.size()) {
+      std::vector<float> c;
+      c.reserve(m.vertex_rgb.size() * 3);
+      for (const auto& v : m.vertex_rgb) c.insert(c.end(), {v[0], v[1], v[2]});
+      colours = fmt::format(",\"colors\":\"{}\"", base64(c.data(), c.size() * sizeof(float)));
+    }
+    data += fmt::format("{}{{\"name\":\"{}\",\"rgba\":{},\"positions\":\"{}\",\"indices\":\"{}\"{}}}", k ? "," : "",
                         escape_xml(m.name), rgba(m.rgba), base64(positions.data(), positions.size() * sizeof(float)),
-                        base64(indices.data(), indices.size() * sizeof(std::uint32_t)));
+                        base64(indices.data(), indices.size() * sizeof(std::uint32_t)), colours);
   }
   data += "],\"points\":[";
   for (std::size_t k = 0; k < points.size(); ++k) {

@@ -17,6 +17,9 @@ struct ViewerMesh {
   const mesh::TriangleMesh* mesh = nullptr;
   Eigen::Isometry3d scene_from_mesh = Eigen::Isometry3d::Identity();
   std::array<float, 4> rgba{0.9f, 0.85f, 0.75f, 1.0f};
+  /// Per-vertex colours (e.g. a depth map), one per vertex of `mesh`; empty: `rgba` everywhere.
+  /// The alpha of `rgba` and its swatch in the legend still apply.
+  std::vector<std::array<float, 3>> vertex_rgb;
 };
 
 struct ViewerPoints {
