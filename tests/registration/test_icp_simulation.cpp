@@ -6,6 +6,9 @@
 #include <tbb/global_control.h>
 
 #include <cmath>
+#include <functional>
+#include <limits>
+#include <utility>
 
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/random.hpp"
@@ -174,6 +177,103 @@ TEST(Icp, EveryStepStopsAtTheSameMinimumOfTheDistances) {
   // Gauss–Newton needs the fewest passes, point-to-point by far the most.
   EXPECT_LT(results[0].correspondence_passes, results[1].correspondence_passes);
   EXPECT_LT(results[1].correspondence_passes, results[2].correspondence_passes);
+}
+
+TEST(Icp, TheDeepestAndersonMixingReachesTheSameMinimum) {
+  // Depth kMaxAndersonDepth fills the whole mixing matrix (more than six steps: dependent
+  // columns); the registration still stops at the minimum Gauss–Newton finds.
+  const spatial::PointMeshQuery q(hill_mesh());
+  const auto points = noisy_hill_points(q);
+  const Eigen::Isometry3d start = make_isometry(Vector3d(1.5, -1.0, 0.8), Vector3d(deg_to_rad(2.0), 0, deg_to_rad(-3.0)));
+  IcpCriteria tight;
+  tight.rms_change_mm = 1e-13;
+  tight.max_iterations = 20000;
+  const IcpResult reference = icp(q, points, start, tight);
+  tight.step = IcpStep::anderson;
+  tight.anderson_depth = IcpCriteria::kMaxAndersonDepth;
+  const IcpResult deep = icp(q, points, start, tight);
+  EXPECT_TRUE(deep.converged);
+  EXPECT_GT(deep.iterations, IcpCriteria::kMaxAndersonDepth + 2);  // the history was full
+  const Eigen::Isometry3d diff = reference.transformation.inverse() * deep.transformation;
+  EXPECT_LT(diff.translation().norm(), 1e-4);
+  EXPECT_LT(rotation_error_deg(diff), 1e-4);
+  EXPECT_NEAR(deep.rms, reference.rms, 1e-9);
+}
+
+// The message of the InputError that `run` throws (empty when none).
+template <class F>
+std::string input_error_of(F&& run) {
+  try {
+    run();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Icp, CriteriaOutOfRangeAreRefusedNamingTheField) {
+  // anderson_depth 9 used to overrun the 8-column mixing matrix (a crash in Release).
+  const spatial::PointMeshQuery q(hill_mesh());
+  const auto points = noisy_hill_points(q);
+  for (int depth : {0, -1, IcpCriteria::kMaxAndersonDepth + 1, 1000}) {
+    IcpCriteria c;
+    c.step = IcpStep::anderson;
+    c.anderson_depth = depth;
+    const std::string what = input_error_of([&] { (void)icp(q, points, Eigen::Isometry3d::Identity(), c); });
+    EXPECT_EQ(what.rfind("IcpCriteria::anderson_depth: must be from 1 to 8", 0), 0u) << depth << ": " << what;
+  }
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::vector<std::pair<std::string, std::function<void(IcpCriteria&)>>> cases = {
+      {"IcpCriteria::max_iterations", [](IcpCriteria& c) { c.max_iterations = 0; }},
+      {"IcpCriteria::rms_change_mm", [](IcpCriteria& c) { c.rms_change_mm = -1e-6; }},
+      {"IcpCriteria::rms_change_mm", [&](IcpCriteria& c) { c.rms_change_mm = nan; }},
+      {"IcpCriteria::step", [](IcpCriteria& c) { c.step = static_cast<IcpStep>(7); }},
+      {"IcpCriteria::neighbourhood_margin_mm", [](IcpCriteria& c) { c.neighbourhood_margin_mm = -0.5; }},
+      {"IcpCriteria::neighbourhood_margin_mm",
+       [](IcpCriteria& c) { c.neighbourhood_margin_mm = std::numeric_limits<double>::infinity(); }},
+      {"IcpCriteria::neighbourhood_rebuilds", [](IcpCriteria& c) { c.neighbourhood_rebuilds = -1; }},
+  };
+  for (const auto& [field, spoil] : cases) {
+    IcpCriteria c;
+    spoil(c);
+    const std::string what = input_error_of([&] { c.validate(); });
+    EXPECT_EQ(what.rfind(field + ": ", 0), 0u) << field << ": " << what;
+  }
+  IcpCriteria edge;  // the ends of every range are accepted
+  edge.max_iterations = 1;
+  edge.rms_change_mm = 0;
+  edge.anderson_depth = 1;
+  edge.neighbourhood_margin_mm = 0;
+  edge.neighbourhood_rebuilds = 0;
+  EXPECT_NO_THROW(edge.validate());
+  EXPECT_NO_THROW(IcpCriteria{}.validate());
+}
+
+TEST(Simulation, ParametersOutOfRangeAreRefusedNamingTheField) {
+  const spatial::PointMeshQuery q(sphere_mesh());
+  const auto pattern = cap_pattern(q, 12);
+  const double inf = std::numeric_limits<double>::infinity();
+  const std::vector<std::pair<std::string, std::function<void(SimulationParameters&)>>> cases = {
+      {"NoiseModel::point_variation_mm", [](SimulationParameters& p) { p.noise.point_variation_mm = -1; }},
+      {"NoiseModel::human_mm", [&](SimulationParameters& p) { p.noise.human_mm = inf; }},
+      {"NoiseModel::segmentation_mm", [](SimulationParameters& p) { p.noise.segmentation_mm = -0.1; }},
+      {"NoiseModel::tracking_mm", [](SimulationParameters& p) { p.noise.tracking_mm = -0.1; }},
+      {"InitialRegistration::translation_mm", [](SimulationParameters& p) { p.initial.translation_mm = -1; }},
+      {"InitialRegistration::rotation_deg", [](SimulationParameters& p) { p.initial.rotation_deg = -1; }},
+      {"InitialRegistration::landmark_noise_mm", [](SimulationParameters& p) { p.initial.landmark_noise_mm = -1; }},
+      {"initial landmarks", [](SimulationParameters& p) { p.initial.landmarks = {{0, 0, 0}, {1, 1, 1}}; }},
+      {"Perturbation::delta_mm", [&](SimulationParameters& p) { p.perturbation.delta_mm = inf; }},
+      {"Perturbation::theta_deg", [&](SimulationParameters& p) { p.perturbation.theta_deg = -inf; }},
+      {"IcpCriteria::anderson_depth", [](SimulationParameters& p) { p.criteria.anderson_depth = 9; }},
+      {"SimulationParameters::monte_carlo", [](SimulationParameters& p) { p.monte_carlo = 0; }},
+  };
+  for (const auto& [field, spoil] : cases) {
+    SimulationParameters p;
+    p.monte_carlo = 1;
+    spoil(p);
+    const std::string what = input_error_of([&] { (void)run_simulation(q, pattern, {}, p); });
+    EXPECT_EQ(what.rfind(field + ": ", 0), 0u) << field << ": " << what;
+  }
 }
 
 TEST(Icp, GaussNewtonStepsPullAFarStartOntoTheSurface) {

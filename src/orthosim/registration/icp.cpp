@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <string>
 #include <utility>
 
 #include <Eigen/Cholesky>
@@ -98,8 +99,32 @@ IcpStep parse_icp_step(const std::string& name, const std::string& source) {
   throw InputError(source, "unknown ICP step '" + name + "' (expected point-to-point, anderson or gauss-newton)");
 }
 
+void IcpCriteria::validate() const {
+  if (max_iterations < 1) {
+    throw InputError("IcpCriteria::max_iterations", "must be ≥ 1 (got " + std::to_string(max_iterations) + ")");
+  }
+  if (!(rms_change_mm >= 0) || !std::isfinite(rms_change_mm)) {
+    throw InputError("IcpCriteria::rms_change_mm", "must be finite and ≥ 0");
+  }
+  if (step != IcpStep::point_to_point && step != IcpStep::anderson && step != IcpStep::gauss_newton) {
+    throw InputError("IcpCriteria::step", "is not an IcpStep");
+  }
+  if (anderson_depth < 1 || anderson_depth > kMaxAndersonDepth) {
+    throw InputError("IcpCriteria::anderson_depth", "must be from 1 to " + std::to_string(kMaxAndersonDepth) +
+                                                        " (got " + std::to_string(anderson_depth) + ")");
+  }
+  if (!(neighbourhood_margin_mm >= 0) || !std::isfinite(neighbourhood_margin_mm)) {
+    throw InputError("IcpCriteria::neighbourhood_margin_mm", "must be finite and ≥ 0");
+  }
+  if (neighbourhood_rebuilds < 0) {
+    throw InputError("IcpCriteria::neighbourhood_rebuilds",
+                     "must be ≥ 0 (got " + std::to_string(neighbourhood_rebuilds) + ")");
+  }
+}
+
 IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vector3d> points,
               const Eigen::Isometry3d& initial, const IcpCriteria& criteria, IcpWorkspace& ws) {
+  criteria.validate();
   const std::size_t n = points.size();
   ws.closest.resize(n);
   ws.moved.resize(n);
@@ -153,7 +178,7 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
   IcpStep step = criteria.step;
   Vector6d last_plain = u;
   double previous = std::numeric_limits<double>::infinity();
-  const int depth = std::max(1, criteria.anderson_depth);
+  const int depth = criteria.anderson_depth;
   for (int it = 1; it <= criteria.max_iterations; ++it) {
     double rms = correspond(pose);
     if (guarded && rms > previous) {
@@ -203,12 +228,13 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
       const int m = static_cast<int>(ws.g_history.size()) - 1;
       if (m >= 1) {
         // Anderson (type II, Walker & Ni 2011): minimise |f_k − ΔF γ|, next = g_k − ΔG γ.
-        Eigen::Matrix<double, 6, Eigen::Dynamic, 0, 6, 8> df(6, m), dg(6, m);
+        constexpr int kCols = IcpCriteria::kMaxAndersonDepth;  // m ≤ depth ≤ kCols (validate)
+        Eigen::Matrix<double, 6, Eigen::Dynamic, 0, 6, kCols> df(6, m), dg(6, m);
         for (int j = 0; j < m; ++j) {
           df.col(j) = ws.f_history[static_cast<std::size_t>(j + 1)] - ws.f_history[static_cast<std::size_t>(j)];
           dg.col(j) = ws.g_history[static_cast<std::size_t>(j + 1)] - ws.g_history[static_cast<std::size_t>(j)];
         }
-        const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 8, 1> gamma =
+        const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kCols, 1> gamma =
             df.colPivHouseholderQr().solve(ws.f_history.back());
         if (gamma.allFinite()) {
           next = g - dg * gamma;

@@ -34,34 +34,32 @@ enum class IcpStep {
 };
 
 struct IcpCriteria {
+  /// The largest anderson_depth. The pose has six parameters, so beyond six previous steps the
+  /// differences mixed by Anderson are linearly dependent and add nothing; the bound lets the
+  /// mixing live in fixed-size storage (no allocation per iteration).
+  static constexpr int kMaxAndersonDepth = 8;
   int max_iterations = 100;
   /// Stop when |RMS_k − RMS_{k−1}| falls below this (mm; §4.2: 1e-5).
   double rms_change_mm = 1e-5;
   /// Every step but point_to_point is safeguarded: a pose whose RMS is worse than the last
   /// accepted one is replaced by the plain point-to-point step from that pose.
   IcpStep step = IcpStep::gauss_newton;
-  int anderson_depth = 5;  ///< previous steps mixed by IcpStep::anderson
-  /// Answer settled points from their remembered neighbourhood (spatial::NeighbourhoodCache);
-  /// exact either way, a speed switch only. The list a point settles in is kept while the
-  /// point travels, so the passes of the later starts, which settle at the same places, are
-  /// answered from it. On the phantom femur (40 points, 100 iterations, one thread, a study
-  /// that finds nothing built) 0.145 s against 0.20–0.21 s through the candidate grid alone
-  /// (2026-12-20; docs/registration.md).
+  int anderson_depth = 5;  ///< previous steps mixed by IcpStep::anderson, 1..kMaxAndersonDepth
+  /// Answer settled points from their remembered neighbourhood (spatial::NeighbourhoodCache).
+  /// Exact either way: a speed switch only (docs/registration.md, "Closest points").
   bool neighbourhood_cache = true;
-  /// How far beyond a settled point's distance its neighbourhood reaches (mm). 0.25 and 0.5
-  /// measured the same; 1.0 +2 %, 1.5 +7 %, 2.5 +22 % (bigger lists, few more answers).
+  /// How far beyond a settled point's distance its neighbourhood reaches (mm, ≥ 0).
   double neighbourhood_margin_mm = 0.5;
-  /// A point that has built its neighbourhood this many times since its cache was last
-  /// cleared (once per Monte-Carlo trial) slides along the surface rather than coming back:
-  /// its later queries go through the candidate grid (or the hierarchy without it). Where
-  /// points slide for hundreds of passes (the direct-only pattern) a study took 0.57 s with
-  /// no such limit, 0.44 s with 2, 0.41 s through the grid alone; with all three regions 2
-  /// costs nothing (a point builds about one list per trial).
+  /// A point that has built its neighbourhood this many times since its cache was last cleared
+  /// (once per Monte-Carlo trial) slides along the surface rather than coming back: its later
+  /// queries go through the candidate grid (or the hierarchy without it). ≥ 0.
   int neighbourhood_rebuilds = 2;
-  /// Answer through the model's candidate grid (PointMeshQuery::closest_point_near, built once
-  /// per model on first use) where the neighbourhood cache does not, rather than through the
-  /// warm-started hierarchy; exact either way, a speed switch only.
+  /// Answer through the model's candidate grid (PointMeshQuery::closest_point_near) where the
+  /// neighbourhood cache does not, rather than through the warm-started hierarchy. Exact
+  /// either way: a speed switch only.
   bool candidate_grid = true;
+  /// Throws InputError naming the first field out of range ("IcpCriteria::anderson_depth: …").
+  void validate() const;
   bool operator==(const IcpCriteria&) const = default;
 };
 

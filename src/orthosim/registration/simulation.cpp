@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -18,6 +19,42 @@ namespace orthosim::registration {
 
 double NoiseModel::combined_mm() const {
   return std::sqrt(human_mm * human_mm + segmentation_mm * segmentation_mm + tracking_mm * tracking_mm);
+}
+
+namespace {
+// A standard deviation: finite and ≥ 0; the error names the field ("NoiseModel::human_mm").
+void require_registration_sigma(double value, const char* field) {
+  if (!(value >= 0.0) || !std::isfinite(value)) throw InputError(field, "must be finite and ≥ 0");
+}
+}  // namespace
+
+void NoiseModel::validate() const {
+  require_registration_sigma(point_variation_mm, "NoiseModel::point_variation_mm");
+  require_registration_sigma(human_mm, "NoiseModel::human_mm");
+  require_registration_sigma(segmentation_mm, "NoiseModel::segmentation_mm");
+  require_registration_sigma(tracking_mm, "NoiseModel::tracking_mm");
+}
+
+void InitialRegistration::validate() const {
+  require_registration_sigma(translation_mm, "InitialRegistration::translation_mm");
+  require_registration_sigma(rotation_deg, "InitialRegistration::rotation_deg");
+  require_registration_sigma(landmark_noise_mm, "InitialRegistration::landmark_noise_mm");
+  if (!landmarks.empty()) check_registrable(landmarks, "initial landmarks");
+}
+
+void Perturbation::validate() const {
+  if (!std::isfinite(delta_mm)) throw InputError("Perturbation::delta_mm", "must be finite");
+  if (!std::isfinite(theta_deg)) throw InputError("Perturbation::theta_deg", "must be finite");
+}
+
+void SimulationParameters::validate() const {
+  noise.validate();
+  initial.validate();
+  perturbation.validate();
+  criteria.validate();
+  if (monte_carlo < 1) {
+    throw InputError("SimulationParameters::monte_carlo", "must be ≥ 1 (got " + std::to_string(monte_carlo) + ")");
+  }
 }
 
 namespace {
@@ -212,17 +249,7 @@ SimulationSummary run_simulation(const spatial::PointMeshQuery& surface,
                                  std::span<const Eigen::Vector3d> targets,
                                  const SimulationParameters& p, const std::string& pattern_source) {
   check_registrable(pattern, pattern_source);
-  const NoiseModel& n = p.noise;
-  for (double v : {n.point_variation_mm, n.human_mm, n.segmentation_mm, n.tracking_mm,
-                   p.initial.translation_mm, p.initial.rotation_deg, p.initial.landmark_noise_mm}) {
-    if (!(v >= 0.0) || !std::isfinite(v)) throw InputError("registration parameters", "noise σ must be finite and ≥ 0");
-  }
-  if (!std::isfinite(p.perturbation.delta_mm) || !std::isfinite(p.perturbation.theta_deg)) {
-    throw InputError("registration parameters", "perturbation δ and θ must be finite");
-  }
-  if (p.monte_carlo < 1) throw InputError("registration parameters", "Monte-Carlo iterations must be ≥ 1");
-  if (p.criteria.max_iterations < 1) throw InputError("registration parameters", "ICP iteration limit must be ≥ 1");
-  if (!p.initial.landmarks.empty()) check_registrable(p.initial.landmarks, "initial landmarks");
+  p.validate();
 
   // Make the candidate grid's frame (if ICP uses it) before the loop rather than inside it;
   // the cells' lists fill in as the iterations visit them.

@@ -31,6 +31,8 @@ struct NoiseModel {
   double tracking_mm = 0.25;
   /// eq. 4-1: sqrt(human² + segmentation² + tracking²).
   double combined_mm() const;
+  /// Throws InputError naming the first σ that is negative or not finite ("NoiseModel::human_mm: …").
+  void validate() const;
   bool operator==(const NoiseModel&) const = default;
 };
 
@@ -43,6 +45,9 @@ struct InitialRegistration {
   /// when given, the Gaussian errors above are not used.
   std::vector<Eigen::Vector3d> landmarks;
   double landmark_noise_mm = 1.0;
+  /// Throws InputError naming the first σ out of range, or "initial landmarks" when the
+  /// landmarks are given but not registrable (check_registrable).
+  void validate() const;
   bool operator==(const InitialRegistration&) const = default;
 };
 
@@ -50,6 +55,8 @@ struct InitialRegistration {
 struct Perturbation {
   double delta_mm = 5.0;
   double theta_deg = 5.0;
+  /// Throws InputError naming δ or θ when it is not finite.
+  void validate() const;
   bool operator==(const Perturbation&) const = default;
 };
 
@@ -60,6 +67,8 @@ struct SimulationParameters {
   IcpCriteria criteria;
   int monte_carlo = 100;  ///< N iterations
   std::uint64_t seed = 1;
+  /// Validates every member struct, then monte_carlo ≥ 1 ("SimulationParameters::monte_carlo").
+  void validate() const;
   /// Every field equal: run_simulation gives the same numbers for the same pattern, surface
   /// and targets (the study runner reuses the result of an identical experiment).
   bool operator==(const SimulationParameters&) const = default;
@@ -140,7 +149,8 @@ struct SimulationSummary {
 
 /// The whole Monte Carlo, parallel over iterations with TBB; the result does not depend on the
 /// number of threads. Throws InputError naming `pattern_source` when the pattern is not
-/// registrable (< 3 points, collinear, coincident) or a parameter is out of range.
+/// registrable (< 3 points, collinear, coincident), or naming the parameter out of range
+/// (SimulationParameters::validate).
 SimulationSummary run_simulation(const spatial::PointMeshQuery& surface,
                                  std::span<const Eigen::Vector3d> pattern,
                                  std::span<const Eigen::Vector3d> targets,
