@@ -5,6 +5,7 @@
 // never means editing main.cpp. Groups shared by several files ("simulate", "verify") are made
 // with `group()`.
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,11 @@ void register_all(CLI::App& root);
 
 /// The subcommand `name` of `parent`, created with `description` if it does not exist yet.
 CLI::App& group(CLI::App& parent, const std::string& name, const std::string& description);
+
+/// "orthosim: unknown command 'bogus' (commands: …)" when the words of `argv` (options of each
+/// level and their values skipped) name a subcommand that `root`'s tree does not have at a level
+/// that requires one ("orthosim simulate: unknown command …" for a group); nothing otherwise.
+std::optional<std::string> unknown_command(const CLI::App& root, int argc, const char* const* argv);
 
 }  // namespace orthosim::cli
 

@@ -5,6 +5,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <tbb/global_control.h>
@@ -42,6 +43,56 @@ CLI::App& group(CLI::App& parent, const std::string& name, const std::string& de
   return *sub;
 }
 
+namespace {
+// The subcommand named `word` (an option group, which has no name, is not one), or nullptr.
+const CLI::App* subcommand_named(const CLI::App& app, const std::string& word) {
+  const auto found = app.get_subcommands(
+      [&](const CLI::App* s) { return !s->get_name().empty() && s->check_name(word); });
+  return found.empty() ? nullptr : found.front();
+}
+
+// The subcommands of `app` as "a, b, c" (in registration order, which is sorted by name).
+std::string subcommand_names(const CLI::App& app) {
+  std::string names;
+  for (const CLI::App* sub : app.get_subcommands([](const CLI::App* s) { return !s->get_name().empty(); })) {
+    if (!names.empty()) names += ", ";
+    names += sub->get_name();
+  }
+  return names;
+}
+}  // namespace
+
+std::optional<std::string> unknown_command(const CLI::App& root, int argc, const char* const* argv) {
+  const CLI::App* app = &root;
+  std::string path = root.get_name();
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--") break;
+    if (arg.size() > 1 && arg[0] == '-') {
+      // An option of this level: skip its value when it takes one and it is not "--x=value".
+      // (CLI11 also accepts a parent's options after a subcommand.)
+      if (arg.find('=') == std::string::npos) {
+        for (const CLI::App* level = app; level != nullptr; level = level->get_parent()) {
+          if (const CLI::Option* option = level->get_option_no_throw(arg)) {
+            if (option->get_items_expected_min() > 0) ++i;
+            break;
+          }
+        }
+      }
+      continue;
+    }
+    if (const CLI::App* sub = subcommand_named(*app, arg)) {
+      app = sub;
+      path += " " + arg;
+      continue;
+    }
+    // A positional word: the command's own argument, unless this level only holds subcommands.
+    if (app->get_require_subcommand_min() == 0) break;
+    return path + ": unknown command '" + arg + "' (commands: " + subcommand_names(*app) + ")";
+  }
+  return std::nullopt;
+}
+
 }  // namespace orthosim::cli
 
 int main(int argc, char** argv) {
@@ -77,6 +128,12 @@ int main(int argc, char** argv) {
     }
   }
   orthosim::cli::register_all(app);
+  // Checked before parsing: CLI11 would answer "A subcommand is required", or print the help
+  // with exit 0 when --help follows the unknown word.
+  if (const auto unknown = orthosim::cli::unknown_command(app, argc, argv)) {
+    std::cerr << *unknown << "\n";
+    return 2;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
