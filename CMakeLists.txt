@@ -31,7 +31,20 @@ if(ORTHOSIM_CCACHE)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${ORTHOSIM_CCACHE})
 endif()
 
-list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB ${CMAKE_SOURCE_DIR}/cmake)
+# OpenVDB 10 ships a find module (FindOpenVDB.cmake), not a package config: look for it under
+# every prefix CMake searches, in the multiarch, plain and lib64 library folders.
+set(ORTHOSIM_OPENVDB_MODULE_HINTS)
+foreach(prefix ${OpenVDB_ROOT} ${CMAKE_PREFIX_PATH} ${CMAKE_SYSTEM_PREFIX_PATH})
+  list(APPEND ORTHOSIM_OPENVDB_MODULE_HINTS ${prefix}/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/OpenVDB
+       ${prefix}/lib/cmake/OpenVDB ${prefix}/lib64/cmake/OpenVDB ${prefix}/share/OpenVDB/cmake)
+endforeach()
+find_path(ORTHOSIM_OPENVDB_MODULE_DIR FindOpenVDB.cmake PATHS ${ORTHOSIM_OPENVDB_MODULE_HINTS} NO_DEFAULT_PATH
+          DOC "Folder of OpenVDB's FindOpenVDB.cmake")
+if(NOT ORTHOSIM_OPENVDB_MODULE_DIR)
+  message(FATAL_ERROR "FindOpenVDB.cmake not found (install libopenvdb-dev, or set "
+                      "ORTHOSIM_OPENVDB_MODULE_DIR or OpenVDB_ROOT)")
+endif()
+list(APPEND CMAKE_MODULE_PATH ${ORTHOSIM_OPENVDB_MODULE_DIR} ${PROJECT_SOURCE_DIR}/cmake)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
@@ -59,31 +72,31 @@ if(ORTHOSIM_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-configure_file(src/orthosim/core/version.hpp.in ${CMAKE_BINARY_DIR}/generated/orthosim/core/version.hpp @ONLY)
+configure_file(src/orthosim/core/version.hpp.in ${PROJECT_BINARY_DIR}/generated/orthosim/core/version.hpp @ONLY)
 
-file(GLOB_RECURSE ORTHOSIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/orthosim/*.cpp)
+file(GLOB_RECURSE ORTHOSIM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/orthosim/*.cpp)
 add_library(orthosim STATIC ${ORTHOSIM_SOURCES})
 set_target_properties(orthosim PROPERTIES UNITY_BUILD_BATCH_SIZE 8)
-target_include_directories(orthosim PUBLIC ${CMAKE_SOURCE_DIR}/src ${CMAKE_BINARY_DIR}/generated)
+target_include_directories(orthosim PUBLIC ${PROJECT_SOURCE_DIR}/src ${PROJECT_BINARY_DIR}/generated)
 target_compile_options(orthosim PRIVATE ${ORTHOSIM_WARNINGS})
 target_link_libraries(orthosim PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json TBB::tbb fmt::fmt
                       Threads::Threads PRIVATE OpenVDB::openvdb Open3D::Open3D)
 
-file(GLOB ORTHOSIM_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/orthosim/*.cpp)
+file(GLOB ORTHOSIM_APP_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/apps/orthosim/*.cpp)
 add_executable(orthosim_cli ${ORTHOSIM_APP_SOURCES})
-set_target_properties(orthosim_cli PROPERTIES OUTPUT_NAME orthosim RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}
+set_target_properties(orthosim_cli PROPERTIES OUTPUT_NAME orthosim RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}
                       UNITY_BUILD_BATCH_SIZE 9)
 target_compile_options(orthosim_cli PRIVATE ${ORTHOSIM_WARNINGS})
 target_link_libraries(orthosim_cli PRIVATE orthosim CLI11::CLI11)
 # The demo runs the chapter-4 study of examples/chapter4.json without needing the source tree.
-file(READ ${CMAKE_SOURCE_DIR}/examples/chapter4.json ORTHOSIM_CHAPTER4_JSON)
-configure_file(apps/orthosim/embedded_examples.hpp.in ${CMAKE_BINARY_DIR}/generated/embedded_examples.hpp @ONLY)
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/examples/chapter4.json)
-target_include_directories(orthosim_cli PRIVATE ${CMAKE_BINARY_DIR}/generated)
+file(READ ${PROJECT_SOURCE_DIR}/examples/chapter4.json ORTHOSIM_CHAPTER4_JSON)
+configure_file(apps/orthosim/embedded_examples.hpp.in ${PROJECT_BINARY_DIR}/generated/embedded_examples.hpp @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/examples/chapter4.json)
+target_include_directories(orthosim_cli PRIVATE ${PROJECT_BINARY_DIR}/generated)
 
 enable_testing()
 include(GoogleTest)
-file(GLOB ORTHOSIM_TEST_DIRS LIST_DIRECTORIES true ${CMAKE_SOURCE_DIR}/tests/*)
+file(GLOB ORTHOSIM_TEST_DIRS LIST_DIRECTORIES true ${PROJECT_SOURCE_DIR}/tests/*)
 foreach(dir ${ORTHOSIM_TEST_DIRS})
   get_filename_component(module ${dir} NAME)
   file(GLOB module_tests CONFIGURE_DEPENDS ${dir}/*.cpp)
@@ -91,12 +104,12 @@ foreach(dir ${ORTHOSIM_TEST_DIRS})
     add_executable(test_${module} ${module_tests})
     set_target_properties(test_${module} PROPERTIES UNITY_BUILD_BATCH_SIZE 0)  # one file per module
     target_compile_options(test_${module} PRIVATE ${ORTHOSIM_WARNINGS})
-    target_include_directories(test_${module} PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+    target_include_directories(test_${module} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
     target_link_libraries(test_${module} PRIVATE orthosim GTest::gtest GTest::gtest_main)
     target_compile_definitions(test_${module} PRIVATE
       ORTHOSIM_CLI="$<TARGET_FILE:orthosim_cli>"
-      ORTHOSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-      ORTHOSIM_BINARY_DIR="${CMAKE_BINARY_DIR}")
+      ORTHOSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+      ORTHOSIM_BINARY_DIR="${PROJECT_BINARY_DIR}")
     add_dependencies(test_${module} orthosim_cli)
     gtest_discover_tests(test_${module} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
   endif()
@@ -105,23 +118,23 @@ endforeach()
 if(ORTHOSIM_BUILD_BENCH AND NOT ORTHOSIM_SANITIZE)
   find_package(benchmark REQUIRED)
   find_package(fcl REQUIRED)
-  file(GLOB ORTHOSIM_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/*.cpp)
+  file(GLOB ORTHOSIM_BENCH_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/bench/*.cpp)
   foreach(src ${ORTHOSIM_BENCH_SOURCES})
     get_filename_component(name ${src} NAME_WE)
     add_executable(bench_${name} ${src})
-    target_include_directories(bench_${name} PRIVATE ${CMAKE_SOURCE_DIR}/bench)
+    target_include_directories(bench_${name} PRIVATE ${PROJECT_SOURCE_DIR}/bench)
     target_link_libraries(bench_${name} PRIVATE orthosim benchmark::benchmark fcl Open3D::Open3D)
   endforeach()
 endif()
 
 if(ORTHOSIM_FUZZ)
-  file(GLOB ORTHOSIM_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/fuzz/*.cpp)
+  file(GLOB ORTHOSIM_FUZZ_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/fuzz/*.cpp)
   foreach(src ${ORTHOSIM_FUZZ_SOURCES})
     get_filename_component(name ${src} NAME_WE)
     add_executable(fuzz_${name} ${src})
     target_compile_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
     target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
-    target_include_directories(fuzz_${name} PRIVATE ${CMAKE_SOURCE_DIR}/tests/fuzz)
+    target_include_directories(fuzz_${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests/fuzz)
     target_link_libraries(fuzz_${name} PRIVATE orthosim)
   endforeach()
 endif()
