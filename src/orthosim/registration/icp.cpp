@@ -137,6 +137,8 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
   c /= static_cast<double>(n);
 
   IcpResult result;
+  const spatial::TrackedQueryPolicy policy{criteria.neighbourhood_cache, criteria.neighbourhood_margin_mm,
+                                           criteria.neighbourhood_rebuilds, criteria.candidate_grid};
   // Steps 1–2 for pose t: closest facet and point of each transformed point (through the
   // point's remembered neighbourhood: points move little between iterations); returns the RMS
   // distance to the surface.
@@ -146,15 +148,7 @@ IcpResult icp(const spatial::PointMeshQuery& model, std::span<const Eigen::Vecto
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3d q = t * points[i];
       ws.moved[i] = q;
-      spatial::NeighbourhoodCache& cache = ws.neighbourhoods[i];
-      // A point that keeps rebuilding its neighbourhood slides rather than comes back: the
-      // grid's lists, shared by every point and trial, answer it better from then on.
-      const bool through_cache = criteria.neighbourhood_cache && cache.rebuilds < criteria.neighbourhood_rebuilds;
-      const spatial::MeshPointResult r =
-          through_cache             ? model.closest_point(q, cache, criteria.neighbourhood_margin_mm)
-          : criteria.candidate_grid ? model.closest_point_near(q, cache.last_triangle)
-                                    : model.closest_point(q, cache.last_triangle);
-      cache.last_triangle = r.triangle;
+      const spatial::MeshPointResult r = model.closest_point_tracked(q, ws.neighbourhoods[i], policy);
       ws.closest[i] = r.point;
       e2 += r.squared_distance;
     }
