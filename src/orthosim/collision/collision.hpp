@@ -68,7 +68,6 @@ struct CollisionRequest {
   std::size_t max_contacts = 10000;
   bool want_distance = false;          ///< fill min_signed_distance_mm exactly
   bool stop_at_first = false;          ///< return at the first touching/penetrating pair
-  // --- additions (compatible) ---
   /// Fill `penetration` (depth and location of the deepest vertex inside the other bone).
   /// Implied by want_distance when the bones penetrate.
   bool want_penetration_depth = false;
