@@ -88,7 +88,9 @@ std::optional<std::string> unknown_command(const CLI::App& root, int argc, const
     }
     // A positional word: the command's own argument, unless this level only holds subcommands.
     if (app->get_require_subcommand_min() == 0) break;
-    return path + ": unknown command '" + arg + "' (commands: " + subcommand_names(*app) + ")";
+    // DESIGN.md's one-line form: "orthosim: error: …", naming the group the word was given to.
+    const std::string group = path == root.get_name() ? "" : " of '" + path.substr(root.get_name().size() + 1) + "'";
+    return root.get_name() + ": error: unknown command '" + arg + "'" + group + " (commands: " + subcommand_names(*app) + ")";
   }
   return std::nullopt;
 }

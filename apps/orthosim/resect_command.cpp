@@ -9,6 +9,7 @@
 #include <fmt/ranges.h>
 
 #include "command.hpp"
+#include "json_values.hpp"
 #include "hip_options.hpp"
 #include "orthosim/anatomy/frames.hpp"
 #include "orthosim/anatomy/landmarks.hpp"
@@ -296,7 +297,10 @@ void run_resect(const ResectArgs& a) {
                                   {"before_impinged", row.before_impinged},
                                   {"after_impinged", row.after_impinged},
                                   {"reached", row.target_deg ? nlohmann::json(row.reached()) : nlohmann::json(nullptr)}});
-  doc["neck_area_mm2"] = {{"before", plan.neck_area_before_mm2}, {"after", plan.neck_area_after_mm2}};
+  doc["neck_area_mm2"] = {{"before", finite_or_null(plan.neck_area_before_mm2)},
+                          {"after", finite_or_null(plan.neck_area_after_mm2)},
+                          {"note", "the smallest section at or beyond the head-neck junction"}};
+  doc["metrics"] = plan.metrics ? resection::metrics_to_json(*plan.metrics) : nlohmann::json(nullptr);
   doc["neck_axis"] = {{"head_centre_mm", vec_json(plan.neck.head_centre)}, {"axis", vec_json(plan.neck.axis)},
                       {"head_radius_mm", plan.neck.head_radius_mm}};
   doc["alpha_deg"] = {{"before", opt_json(plan.alpha_before_deg)}, {"after", opt_json(plan.alpha_after_deg)}};
@@ -342,6 +346,7 @@ void run_resect(const ResectArgs& a) {
   for (std::size_t k = 0; k < listed.size(); ++k) write_stl(out / fmt::format("region_{}.stl", k + 1), plan.regions[listed[k]].mesh);
   if (plan.seed && !plan.seed->bpa_surface.triangles.empty()) mesh::write_mesh(out / "resection_bpa.stl", plan.seed->bpa_surface);
   mesh::write_mesh(out / "femur_resected.stl", plan.femur_resected);
+  if (plan.metrics) resection::write_depth_ply(out / "femur_resected_depth.ply", plan.femur_resected, plan.metrics->depth_mm);
   write_json_atomically(out / "resection.json", doc);
 
   if (!a.quiet) {

@@ -29,20 +29,20 @@ void expect_unknown_command(const test::CliResult& r, const std::string& prefix)
 
 TEST(Cli, UnknownSubcommandIsNamedOnOneLineWithExitTwo) {
   const auto r = test::run_cli("no-such-command");
-  expect_unknown_command(r, "orthosim: unknown command 'no-such-command' (commands: ");
+  expect_unknown_command(r, "orthosim: error: unknown command 'no-such-command' (commands: ");
   EXPECT_NE(r.err.find("register"), std::string::npos) << r.err;  // the list of commands
   EXPECT_NE(r.err.find("rom"), std::string::npos) << r.err;
 }
 
 TEST(Cli, HelpAfterAnUnknownSubcommandIsStillAnError) {
   // CLI11 alone printed the top-level help and exited 0.
-  expect_unknown_command(test::run_cli("bogus --help"), "orthosim: unknown command 'bogus'");
-  expect_unknown_command(test::run_cli("--help bogus"), "orthosim: unknown command 'bogus'");
+  expect_unknown_command(test::run_cli("bogus --help"), "orthosim: error: unknown command 'bogus'");
+  expect_unknown_command(test::run_cli("--help bogus"), "orthosim: error: unknown command 'bogus'");
 }
 
 TEST(Cli, RootOptionsAndTheirValuesAreNotTakenForCommands) {
-  expect_unknown_command(test::run_cli("--threads 1 bogus"), "orthosim: unknown command 'bogus'");
-  expect_unknown_command(test::run_cli("--threads=1 bogus"), "orthosim: unknown command 'bogus'");
+  expect_unknown_command(test::run_cli("--threads 1 bogus"), "orthosim: error: unknown command 'bogus'");
+  expect_unknown_command(test::run_cli("--threads=1 bogus"), "orthosim: error: unknown command 'bogus'");
   const auto help = test::run_cli("--threads 1 register --help");
   EXPECT_EQ(help.exit_code, 0) << help.err;
   EXPECT_NE(help.out.find("study"), std::string::npos);
@@ -50,7 +50,7 @@ TEST(Cli, RootOptionsAndTheirValuesAreNotTakenForCommands) {
 
 TEST(Cli, UnknownWordInAGroupNamesTheGroup) {
   const auto r = test::run_cli("register bogus");
-  expect_unknown_command(r, "orthosim register: unknown command 'bogus' (commands: ");
+  expect_unknown_command(r, "orthosim: error: unknown command 'bogus' of 'register' (commands: ");
   EXPECT_NE(r.err.find("study"), std::string::npos) << r.err;
 }
 

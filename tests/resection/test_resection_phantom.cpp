@@ -96,12 +96,22 @@ TEST(PhantomResection, CamFemurResectedToTheHealthyIr90ReachesItOnTheCamSide) {
   // Outputs: watertight, and the femur lost about the planned volume.
   EXPECT_TRUE(mesh::check_mesh(plan.resection).watertight());
   EXPECT_TRUE(mesh::check_mesh(plan.femur_resected).valid_solid());
+  // The reported volume is the removed one; the regions' level sets agree within 2 %.
   const double removed = plan.femur_volume_before_mm3 - plan.femur_volume_after_mm3;
-  EXPECT_NEAR(removed, plan.total_volume_mm3, 0.25 * plan.total_volume_mm3);
-  // Safety figures are reported; the neck is not thinned by a junction resection.
+  EXPECT_DOUBLE_EQ(removed, plan.total_volume_mm3);
+  EXPECT_NEAR(plan.level_set_volume_mm3, removed, 0.02 * removed);
+  EXPECT_TRUE(plan.reached);
+  // The figures respond: the section through the region thins, the depth map's deepest point
+  // is the region's, and the alpha angle (where the bump starts, θ ≈ 69°) cannot move when
+  // only the distal part of the bump is removed — it says so.
+  ASSERT_TRUE(plan.metrics);
+  const auto& m = *plan.metrics;
+  ASSERT_FALSE(m.at_regions.empty());
+  EXPECT_LT(m.at_regions[0].area_mm2.after, m.at_regions[0].area_mm2.before - 5.0);
+  EXPECT_NEAR(m.max_depth_mm, largest.max_depth_mm, 0.3);
   ASSERT_TRUE(plan.alpha_before_deg && plan.alpha_after_deg);
-  EXPECT_LE(*plan.alpha_after_deg, *plan.alpha_before_deg + 0.5);
-  EXPECT_GT(plan.neck_area_after_mm2, 0.95 * plan.neck_area_before_mm2);
+  EXPECT_NEAR(*plan.alpha_after_deg, *plan.alpha_before_deg, 1.0);
+  EXPECT_GT(plan.neck_area_after_mm2, 0.9 * plan.neck_area_before_mm2);
 }
 
 TEST(PhantomResection, HealthyFemurWithAReachableTargetRemovesNothing) {

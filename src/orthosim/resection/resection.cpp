@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 #include <set>
+#include <tuple>
 #include <unordered_set>
 
 #include <fmt/format.h>
@@ -17,6 +18,7 @@
 #include "orthosim/core/error.hpp"
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/measures.hpp"
+#include "orthosim/resection/metrics.hpp"
 #include "orthosim/resection/seed_method.hpp"
 #include "orthosim/resection/sphericity.hpp"
 #include "orthosim/resection/swept_volume.hpp"
@@ -270,6 +272,7 @@ void apply_depth_limit(const Joint& before, const anatomy::HipFrames& frames, do
 /// (for the motion targets) nothing outside the clock range.
 struct SolidLimits {
   const collision::Body* femur = nullptr;
+  const SweptField* field = nullptr;  ///< the plan's field (F sampled), to skip needless distances
   double max_depth_mm = 0;
   std::optional<std::pair<double, double>> clock_range_deg;
   anatomy::ClockFrame clock;
@@ -321,7 +324,12 @@ SolidField capped_union(std::vector<SolidField> parts, SolidLimits limits) {
         best_gradient = pg;
       }
     }
-    const auto f = limits.femur->signed_distance(p);
+    // The depth cap can only be active deeper than the limit below the surface: the plan's
+    // field (F at the nearest voxel) tells cheaply where that cannot be.
+    collision::Body::SignedDistance f;
+    f.distance = 0;
+    if (!limits.field || !(limits.field->f_at_point(p) >= -limits.max_depth_mm + 2 * limits.field->voxel_mm))
+      f = limits.femur->signed_distance(p);
     const double depth_cap = -(f.distance + limits.max_depth_mm);
     if (depth_cap > best) {
       best = depth_cap;
@@ -512,8 +520,7 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
 
   // Femur minus the resection (the limits applied to the exact solid too).
   t0 = Clock::now();
-  const Eigen::Vector3d femoral_superior = frames.femur_from_femoral_frame.linear().col(2);
-  plan.neck_area_before_mm2 = minimum_neck_section(femur, plan.neck, femoral_superior).min_area_mm2;
+  limits.field = field ? &*field : nullptr;
   if (!plan.regions.empty()) {
     report_progress(options, "resect: carving the femur");
     if (seed && seed->femur_resected && !goal) {
@@ -524,31 +531,62 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
   } else {
     plan.femur_resected = femur;
   }
-  plan.neck_area_after_mm2 = plan.regions.empty() ? plan.neck_area_before_mm2
-                                                  : minimum_neck_section(plan.femur_resected, plan.neck, femoral_superior).min_area_mm2;
+  // The figures of the resected mesh (metrics.hpp); the neck section is the smallest at or
+  // beyond the head–neck junction, where a cam resection lies.
+  std::vector<Eigen::Vector3d> centroids;
+  for (const auto& r : plan.regions) centroids.push_back(r.centroid_mm);
+  auto measure = [&](const mesh::TriangleMesh& after) -> std::optional<ResectionMetrics> {
+    try {
+      return measure_resection({&femur, &after, frames, centroids, hip.source});
+    } catch (const InputError& e) {
+      plan.messages.push_back(fmt::format("resection metrics not measured: {}", e.what()));
+      return std::nullopt;
+    }
+  };
+  plan.metrics = measure(plan.femur_resected);
+  auto sections = [](const std::optional<ResectionMetrics>& m) {
+    return m ? std::pair<double, double>{m->min_before.area_mm2.before, m->min_after.area_mm2.after}
+             : std::pair<double, double>{std::nan(""), std::nan("")};
+  };
+  std::tie(plan.neck_area_before_mm2, plan.neck_area_after_mm2) = sections(plan.metrics);
   // The neck-section limit: the depth cap is lowered (bisection) until the section holds.
-  const double min_section = std::max(options.limits.min_neck_section_mm2.value_or(0.0),
-                                      options.limits.min_neck_section_fraction.value_or(0.0) * plan.neck_area_before_mm2);
-  if (!plan.regions.empty() && min_section > 0 && plan.neck_area_after_mm2 < min_section) {
+  // The limit holds when every plane at or beyond the junction keeps the area (mm²) and the
+  // fraction of its own pre-operative area the surgeon asked for.
+  const bool section_limit = options.limits.min_neck_section_mm2 || options.limits.min_neck_section_fraction;
+  auto section_holds = [&](const std::optional<ResectionMetrics>& m) {
+    if (!m) return false;
+    for (const auto& plane : m->sections) {
+      if (plane.distance_mm < m->junction_mm - 1e-9 || !std::isfinite(plane.area_mm2.before)) continue;
+      const double after = plane.area_mm2.after;
+      if (!(after >= options.limits.min_neck_section_mm2.value_or(0.0))) return false;
+      if (!(after >= options.limits.min_neck_section_fraction.value_or(0.0) * plane.area_mm2.before)) return false;
+    }
+    return true;
+  };
+  const std::string min_section = fmt::format(
+      "{}{}{}", options.limits.min_neck_section_mm2 ? fmt::format("{:.1f} mm²", *options.limits.min_neck_section_mm2) : "",
+      options.limits.min_neck_section_mm2 && options.limits.min_neck_section_fraction ? " and " : "",
+      options.limits.min_neck_section_fraction ? fmt::format("{:.1f} % of each section", 100 * *options.limits.min_neck_section_fraction) : "");
+  if (!plan.regions.empty() && section_limit && plan.metrics && !section_holds(plan.metrics)) {
     double deepest = 0;
     for (const auto& r : plan.regions) deepest = std::max(deepest, r.max_depth_mm);
     double lo = 0, hi = std::min(deepest, options.limits.max_depth_mm);
     mesh::TriangleMesh best = femur;
-    double best_area = plan.neck_area_before_mm2;
+    std::optional<ResectionMetrics> best_metrics = measure(femur);
     CarveReport best_report;
     for (int it = 0; it < 6 && hi - lo > 0.1; ++it) {
       const double depth = 0.5 * (lo + hi);
-      report_progress(options, fmt::format("resect: neck section {:.1f} mm² below the limit {:.1f} mm²; trying a "
-                                           "depth limit of {:.2f} mm", plan.neck_area_after_mm2, min_section, depth));
+      report_progress(options, fmt::format("resect: neck section below the limit ({}); trying a depth limit of "
+                                           "{:.2f} mm", min_section, depth));
       SolidLimits trial = limits;
       trial.max_depth_mm = depth;
       CarveReport rep;
       auto carved = carve(femur, capped_union(solids, trial), near_field(*field), options.carve, &rep);
-      const double area = minimum_neck_section(carved, plan.neck, femoral_superior).min_area_mm2;
-      if (area >= min_section) {
+      auto m = measure(carved);
+      if (section_holds(m)) {
         lo = depth;
         best = std::move(carved);
-        best_area = area;
+        best_metrics = std::move(m);
         best_report = rep;
       } else {
         hi = depth;
@@ -556,10 +594,12 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
     }
     plan.femur_resected = std::move(best);
     plan.carve = best_report;
-    plan.neck_area_after_mm2 = best_area;
+    plan.metrics = std::move(best_metrics);
+    std::tie(plan.neck_area_before_mm2, plan.neck_area_after_mm2) = sections(plan.metrics);
     plan.stopped_by.push_back("min-neck-section");
-    plan.messages.push_back(fmt::format("the neck section limit of {:.1f} mm² holds only with cuts at most {:.2f} mm "
-                                        "deep (the regions below are the unlimited plan's)",
+    plan.reached = false;
+    plan.messages.push_back(fmt::format("the neck section limit ({}) holds only with cuts at most {:.2f} mm "
+                                        "deep (the regions listed are the unlimited plan's)",
                                         min_section, lo));
   }
   plan.femur_volume_after_mm3 = mesh::signed_volume(plan.femur_resected);

@@ -30,6 +30,7 @@
 #include "orthosim/anatomy/frames.hpp"
 #include "orthosim/mesh/triangle_mesh.hpp"
 #include "orthosim/resection/carve.hpp"
+#include "orthosim/resection/metrics.hpp"
 #include "orthosim/resection/neck.hpp"
 #include "orthosim/resection/seed_method.hpp"
 #include "orthosim/rom/articular.hpp"
@@ -160,7 +161,11 @@ struct ResectionPlan {
   CarveReport carve;
   std::vector<ClosedLoopRow> closed_loop;  ///< targets first, then the six movements
   NeckAxis neck;
+  /// The smallest neck section at or beyond the head–neck junction (metrics.hpp), before/after.
   double neck_area_before_mm2 = 0, neck_area_after_mm2 = 0;
+  /// Figures measured on the resected mesh against the original (unset when the head or neck
+  /// could not be measured: a message says why).
+  std::optional<ResectionMetrics> metrics;
   std::optional<double> alpha_before_deg, alpha_after_deg;  ///< maximum over the clock (Nötzli)
   /// The alpha angle at the clock of the largest region (where the bone was removed), before and
   /// after; unset without a region.

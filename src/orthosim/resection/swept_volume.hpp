@@ -17,6 +17,7 @@
 // centre moves at most r·φ per step of rotation angle φ). The field is exact at the samples;
 // nothing is rasterised at a coarser resolution first.
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <utility>
@@ -88,6 +89,12 @@ struct SweptField {
   /// S at voxel (i, j, k); +band when the block is absent.
   float s_at(std::int32_t i, std::int32_t j, std::int32_t k) const;
   float f_at(std::int32_t i, std::int32_t j, std::int32_t k) const;
+  /// F at the voxel nearest to p (femur coordinates); NaN where the field holds none.
+  float f_at_point(const Eigen::Vector3d& p) const {
+    const Eigen::Vector3d q = p / voxel_mm;
+    return f_at(static_cast<std::int32_t>(std::lround(q.x())), static_cast<std::int32_t>(std::lround(q.y())),
+                static_cast<std::int32_t>(std::lround(q.z())));
+  }
   Eigen::Vector3d centre_of(std::int32_t i, std::int32_t j, std::int32_t k) const {
     return Eigen::Vector3d(i, j, k) * voxel_mm;
   }
