@@ -1,235 +1,443 @@
-// Open3D lives only here (DESIGN.md: keep heavy headers behind small interfaces).
 #include "orthosim/resection/seed_method.hpp"
-
-#include <open3d/geometry/KDTreeSearchParam.h>
-#include <open3d/geometry/PointCloud.h>
-#include <open3d/geometry/TriangleMesh.h>
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <memory>
-#include <numeric>
+#include <optional>
+#include <unordered_map>
+#include <unordered_set>
 
+#include <fmt/format.h>
 #include <tbb/parallel_for.h>
 
 #include "orthosim/core/error.hpp"
-#include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/measures.hpp"
-#include "orthosim/mesh/weld.hpp"
+#include "orthosim/resection/ball_pivoting.hpp"
 #include "orthosim/spatial/point_mesh_query.hpp"
 
 namespace orthosim::resection {
+namespace {
 
-BallPivotingResult ball_pivoting_surface(const std::vector<Eigen::Vector3d>& cloud,
-                                         const BallPivotingOptions& options) {
-  BallPivotingResult out;
-  if (cloud.size() < 4) return out;
-  open3d::geometry::PointCloud pcd(cloud);
-  auto down = options.downsample_mm > 0 ? pcd.VoxelDownSample(options.downsample_mm)
-                                        : std::make_shared<open3d::geometry::PointCloud>(pcd);
-  out.points = down->points_.size();
-  if (out.points < 4) return out;
-  const auto nn = down->ComputeNearestNeighborDistance();
-  out.spacing_mm = std::accumulate(nn.begin(), nn.end(), 0.0) / static_cast<double>(nn.size());
-  // Normals from the local plane of the 12 nearest points, oriented away from the centroid (the
-  // resection volume is a compact bump, so its centroid is inside).
-  down->EstimateNormals(open3d::geometry::KDTreeSearchParamKNN(12));
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  for (const auto& p : down->points_) centroid += p;
-  centroid /= static_cast<double>(down->points_.size());
-  down->OrientNormalsTowardsCameraLocation(centroid);
-  for (auto& n : down->normals_) n = -n;
-  // Radii from the point spacing (Bernardini et al.: a ball slightly larger than the spacing,
-  // then larger ones to bridge sparser parts).
-  const double d = out.spacing_mm;
-  out.radii_mm = {1.5 * d, 3.0 * d, 6.0 * d};
-  auto mesh = open3d::geometry::TriangleMesh::CreateFromPointCloudBallPivoting(*down, out.radii_mm);
-  if (options.smoothing_iterations > 0 && !mesh->triangles_.empty())
-    mesh = mesh->FilterSmoothTaubin(options.smoothing_iterations);
-  for (const auto& v : mesh->vertices_) out.mesh.vertices.push_back(v);
-  for (const auto& t : mesh->triangles_) out.mesh.triangles.push_back({t.x(), t.y(), t.z()});
-  if (!out.mesh.triangles.empty()) {
-    mesh::weld(out.mesh, 0.0);
-    // Ball pivoting keeps the input normals' side; make the majority face outward.
-    double s = 0;
-    for (std::size_t t = 0; t < out.mesh.triangles.size(); ++t) {
-      const Eigen::Vector3d c = (out.mesh.corner(t, 0) + out.mesh.corner(t, 1) + out.mesh.corner(t, 2)) / 3.0;
-      s += out.mesh.scaled_normal(t).dot(c - centroid);
+struct SeedSample {
+  Eigen::Vector3d p;  ///< femur coordinates
+  Eigen::Vector3d n;  ///< outward normal of the sampled surface, femur coordinates
+  bool on_femur;      ///< a lid sample (else the pelvis bottom)
+  bool rim;           ///< where the patch ends (the crease between lid and bottom)
+};
+
+/// What bounds a patch: `value(p)` < 0 inside (femur coordinates, about a distance near 0), and
+/// the outward normal of the other surface there (the one that ends the patch), for rim points.
+struct SeedPatchTest {
+  std::function<double(const Eigen::Vector3d&)> value;
+  std::function<Eigen::Vector3d(const Eigen::Vector3d&)> other_normal;  ///< empty: no rim points
+};
+
+/// The patch of a mesh's surface inside a region, grown over edge-adjacent triangles from
+/// `seeds`: a triangle is sampled on a barycentric grid of step ≤ `step` (corners and edges
+/// included; the spacing filter removes what neighbours repeat) and keeps the grid points
+/// inside; the neighbours of a seed or of a triangle with a point inside are visited next, so
+/// each triangle is sampled once. Where a grid segment crosses the patch's end, the crossing
+/// (bisection) is a rim point whose normal bisects the two surfaces' normals: ball pivoting
+/// with the meshes' normals alone cannot turn the crease between lid and bottom (the facets
+/// there would face away from one side's normals). Points and normals are mapped by
+/// `to_femur`. Breadth-first by waves, each wave in parallel; the output order is deterministic.
+std::vector<SeedSample> seed_grow_patch(const collision::Body& body, const std::vector<std::int32_t>& seeds,
+                                        const Eigen::Isometry3d& to_femur, double step, const SeedPatchTest& test,
+                                        bool on_femur, std::size_t* triangles_sampled) {
+  const auto& m = body.mesh();
+  const auto& topo = body.topology();
+  std::vector<std::uint8_t> visited(m.triangles.size(), 0);
+  std::vector<std::uint8_t> is_seed(m.triangles.size(), 0);
+  std::vector<std::int32_t> frontier;
+  for (auto t : seeds) {
+    if (t < 0 || static_cast<std::size_t>(t) >= m.triangles.size() || visited[static_cast<std::size_t>(t)]) continue;
+    visited[static_cast<std::size_t>(t)] = is_seed[static_cast<std::size_t>(t)] = 1;
+    frontier.push_back(t);
+  }
+  std::sort(frontier.begin(), frontier.end());
+  std::vector<SeedSample> out;
+  std::size_t sampled = 0;
+  while (!frontier.empty()) {
+    std::vector<std::vector<SeedSample>> kept(frontier.size());
+    std::vector<std::uint8_t> any_inside(frontier.size(), 0);
+    tbb::parallel_for(std::size_t{0}, frontier.size(), [&](std::size_t i) {
+      const auto t = static_cast<std::size_t>(frontier[i]);
+      const Eigen::Vector3d a = to_femur * m.corner(t, 0), b = to_femur * m.corner(t, 1), c = to_femur * m.corner(t, 2);
+      const Eigen::Vector3d sn = (b - a).cross(c - a);
+      if (!(sn.norm() > 0)) return;  // degenerate: its neighbours are reached through the others
+      const Eigen::Vector3d n = sn.normalized();
+      const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+      const int g = std::max(1, static_cast<int>(std::ceil(longest / step)));
+      auto at = [&](int u, int v) { return Eigen::Vector3d(a + (b - a) * (static_cast<double>(u) / g) + (c - a) * (static_cast<double>(v) / g)); };
+      // Row u holds v = 0 .. g − u.
+      std::vector<double> val;
+      std::vector<int> row(static_cast<std::size_t>(g) + 2, 0);
+      for (int u = 0; u <= g; ++u) {
+        row[static_cast<std::size_t>(u) + 1] = row[static_cast<std::size_t>(u)] + (g - u + 1);
+        for (int v = 0; u + v <= g; ++v) {
+          const Eigen::Vector3d p = at(u, v);
+          const double f = test.value(p);
+          val.push_back(f);
+          if (f < 0) kept[i].push_back({p, n, on_femur, false});
+        }
+      }
+      if (kept[i].empty()) return;
+      any_inside[i] = 1;
+      if (!test.other_normal) return;
+      auto value_at = [&](int u, int v) { return val[static_cast<std::size_t>(row[static_cast<std::size_t>(u)] + v)]; };
+      auto crossing = [&](int u0, int v0, int u1, int v1) {
+        const double f0 = value_at(u0, v0), f1 = value_at(u1, v1);
+        if ((f0 < 0) == (f1 < 0)) return;
+        Eigen::Vector3d in = f0 < 0 ? at(u0, v0) : at(u1, v1), outp = f0 < 0 ? at(u1, v1) : at(u0, v0);
+        for (int it = 0; it < 10; ++it) {
+          const Eigen::Vector3d mid = 0.5 * (in + outp);
+          (test.value(mid) < 0 ? in : outp) = mid;
+        }
+        const Eigen::Vector3d q = 0.5 * (in + outp);
+        const Eigen::Vector3d bis = n + test.other_normal(q);
+        kept[i].push_back({q, bis.norm() > 1e-6 ? Eigen::Vector3d(bis.normalized()) : n, on_femur, true});
+      };
+      for (int u = 0; u <= g; ++u)
+        for (int v = 0; u + v <= g; ++v) {
+          if (u + v + 1 <= g) {
+            crossing(u, v, u + 1, v);
+            crossing(u, v, u, v + 1);
+            crossing(u + 1, v, u, v + 1);
+          }
+        }
+    });
+    sampled += frontier.size();
+    std::vector<std::int32_t> next;
+    for (std::size_t i = 0; i < frontier.size(); ++i) {
+      const auto t = static_cast<std::size_t>(frontier[i]);
+      if (!any_inside[i] && !is_seed[t]) continue;
+      out.insert(out.end(), kept[i].begin(), kept[i].end());
+      for (int k = 0; k < 3; ++k) {
+        const std::int32_t nb = topo.edge_neighbour[t][static_cast<std::size_t>(k)];
+        if (nb < 0 || visited[static_cast<std::size_t>(nb)]) continue;
+        visited[static_cast<std::size_t>(nb)] = 1;
+        next.push_back(nb);
+      }
     }
-    if (s < 0)
-      for (auto& t : out.mesh.triangles) std::swap(t[1], t[2]);
+    std::sort(next.begin(), next.end());
+    frontier = std::move(next);
+  }
+  if (triangles_sampled) *triangles_sampled = sampled;
+  return out;
+}
+
+/// Keeps, in order, each sample farther than `min_distance` from every sample kept before it
+/// (a hash grid of that cell size): the same spacing on both bones, no point twice.
+std::vector<SeedSample> seed_space_samples(const std::vector<SeedSample>& in, double min_distance) {
+  const double inv = 1.0 / min_distance;
+  const double r2 = min_distance * min_distance;
+  auto cell_key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
+    return (static_cast<std::uint64_t>(x & 0x1FFFFF) << 42) | (static_cast<std::uint64_t>(y & 0x1FFFFF) << 21) |
+           static_cast<std::uint64_t>(z & 0x1FFFFF);
+  };
+  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> grid;
+  std::vector<SeedSample> out;
+  for (const auto& s : in) {
+    const Eigen::Vector3d q = s.p * inv;
+    const auto x = static_cast<std::int64_t>(std::floor(q.x())), y = static_cast<std::int64_t>(std::floor(q.y())),
+               z = static_cast<std::int64_t>(std::floor(q.z()));
+    bool near = false;
+    for (std::int64_t dx = -1; dx <= 1 && !near; ++dx)
+      for (std::int64_t dy = -1; dy <= 1 && !near; ++dy)
+        for (std::int64_t dz = -1; dz <= 1 && !near; ++dz) {
+          const auto it = grid.find(cell_key(x + dx, y + dy, z + dz));
+          if (it == grid.end()) continue;
+          for (auto k : it->second)
+            if ((out[k].p - s.p).squaredNorm() < r2) {
+              near = true;
+              break;
+            }
+        }
+    if (near) continue;
+    grid[cell_key(x, y, z)].push_back(static_cast<std::uint32_t>(out.size()));
+    out.push_back(s);
   }
   return out;
 }
 
-double winding_number(const mesh::TriangleMesh& m, const Eigen::Vector3d& p) {
-  // Van Oosterom–Strackee solid angle of each triangle seen from p.
-  double sum = 0;
-  for (std::size_t t = 0; t < m.triangles.size(); ++t) {
-    const Eigen::Vector3d a = m.corner(t, 0) - p, b = m.corner(t, 1) - p, c = m.corner(t, 2) - p;
-    const double la = a.norm(), lb = b.norm(), lc = c.norm();
-    const double num = a.dot(b.cross(c));
-    const double den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
-    sum += 2.0 * std::atan2(num, den);
-  }
-  return sum / (4.0 * M_PI);
-}
-
-namespace {
-
-/// Signed distance to a closed-by-winding-number surface: magnitude from the closest point,
-/// sign from the generalised winding number (inside when ≥ ½). It owns a copy of the surface:
-/// the plan moves the ball-pivoting mesh into its details while this solid is still in use.
-class WindingSolid {
+/// The solid to remove: the closed fitted surface grown by `dilation`, for the planner's carve.
+/// Outside it the value is the exact signed distance to the grown solid. Inside, it is minus the
+/// distance along the femur's inward normal (at the femur point closest to p) to the grown
+/// solid's boundary, with that direction reversed as the gradient: the carve moves every femur
+/// vertex inside along the gradient by the value, so a vertex of the lid goes down through the
+/// bone onto the grown bottom — the nearest boundary of a solid whose lid lies on the femur
+/// surface is the grown lid just outside the bone, and projecting onto it would push bone out.
+/// Both branches have the same zero set. Refers to `femur`, which must outlive it; owns its
+/// surface (the plan moves the fitted mesh into its details while this solid is in use).
+class SeedSolid {
  public:
-  explicit WindingSolid(mesh::TriangleMesh s) : surface_(std::move(s)), query_(surface_, {}, {}, "seed surface") {}
-  double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
-    const auto c = query_.closest_point(p);
-    const double d = std::sqrt(c.squared_distance);
-    const bool inside = winding_number(surface_, p) >= 0.5;
+  SeedSolid(mesh::TriangleMesh surface, double dilation, const collision::Body& femur)
+      : surface_(std::move(surface)), body_(collision::make_body(surface_, {})), femur_(femur), dilation_(dilation) {
+    (void)body_->topology();  // built once here, not by the first of many parallel queries
+  }
+  /// Exact signed distance to the grown solid.
+  double grown(const Eigen::Vector3d& p, Eigen::Vector3d* gradient = nullptr) const {
+    const auto sd = body_->signed_distance(p);
     if (gradient) {
-      Eigen::Vector3d g = p - c.point;
-      if (g.norm() < 1e-12) g = surface_.scaled_normal(static_cast<std::size_t>(c.triangle));
-      g.normalize();
-      *gradient = inside ? Eigen::Vector3d(-g) : g;
+      Eigen::Vector3d g = p - sd.closest;
+      if (std::abs(sd.distance) > 1e-9 && g.norm() > 1e-12) {
+        g /= sd.distance;  // ∇d = (p − closest) / d on both sides
+      } else {
+        g = surface_.scaled_normal(static_cast<std::size_t>(sd.triangle));
+      }
+      *gradient = g.normalized();
     }
-    return inside ? -d : d;
+    return sd.distance - dilation_;
+  }
+
+  double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
+    const double g0 = grown(p, gradient);
+    if (g0 >= 0) return g0;
+    const auto fs = femur_.signed_distance(p);
+    if (fs.triangle < 0) return g0;
+    const Eigen::Vector3d down = -femur_.mesh().scaled_normal(static_cast<std::size_t>(fs.triangle)).normalized();
+    // Sphere tracing from inside: a step of |grown| never crosses the boundary.
+    double t = 0;
+    for (int it = 0; it < 400; ++it) {
+      const double v = grown(p + t * down);
+      if (v >= -1e-6) break;
+      t += -v;
+    }
+    if (gradient) *gradient = down;  // the value rises to 0 along it
+    return -t;
   }
 
  private:
-  mesh::TriangleMesh surface_;  // declared before query_, which is built from it
-  spatial::PointMeshQuery query_;
+  mesh::TriangleMesh surface_;  // declared before the body built from it
+  std::shared_ptr<const collision::Body> body_;
+  const collision::Body& femur_;
+  double dilation_;
 };
-
-/// The femur minus a solid given only by its signed distance (the seed method's closed ball-
-/// pivoting volume lies entirely inside the bone and shares its lid with the femur surface, so
-/// carving vertices onto it finds none strictly inside): max(F, −u) re-sampled over the whole
-/// femur surface at `voxel` and meshed watertight. Unlike carve(), this re-samples every facet.
-mesh::TriangleMesh resample_difference(const collision::Body& femur, const WindingSolid& solid,
-                                       const Eigen::AlignedBox3d& solid_box, double voxel) {
-  constexpr int B = SweptField::kBlock;
-  SweptField sf;
-  sf.voxel_mm = voxel;
-  sf.band_mm = 3 * voxel;
-  Eigen::AlignedBox3d box;
-  for (const auto& p : femur.mesh().vertices) box.extend(p);
-  const Eigen::Vector3i lo = ((box.min().array() - 4 * voxel) / (B * voxel)).floor().cast<int>();
-  const Eigen::Vector3i hi = ((box.max().array() + 4 * voxel) / (B * voxel)).floor().cast<int>();
-  const Eigen::Vector3i n = hi - lo + Eigen::Vector3i::Ones();
-  const std::size_t count = static_cast<std::size_t>(n.x()) * n.y() * n.z();
-  const double half = 0.5 * std::sqrt(3.0) * B * voxel;
-  std::vector<std::uint8_t> needed(count, 0);
-  tbb::parallel_for(std::size_t{0}, count, [&](std::size_t i) {
-    const int x = static_cast<int>(i / (static_cast<std::size_t>(n.y()) * n.z()));
-    const int y = static_cast<int>((i / n.z()) % n.y());
-    const int z = static_cast<int>(i % n.z());
-    const Eigen::Vector3d c = ((lo + Eigen::Vector3i(x, y, z)).cast<double>() * B + Eigen::Vector3d::Constant(B / 2.0 - 0.5)) * voxel;
-    needed[i] = std::isfinite(femur.signed_distance(c, half + sf.band_mm).distance) ? 1 : 0;
-  });
-  std::vector<std::array<std::int32_t, 3>> blocks;
-  for (std::size_t i = 0; i < count; ++i) {
-    if (!needed[i]) continue;
-    const int x = static_cast<int>(i / (static_cast<std::size_t>(n.y()) * n.z()));
-    const int y = static_cast<int>((i / n.z()) % n.y());
-    const int z = static_cast<int>(i % n.z());
-    blocks.push_back({lo.x() + x, lo.y() + y, lo.z() + z});
-  }
-  Eigen::AlignedBox3d near_solid = solid_box;
-  near_solid.min().array() -= sf.band_mm + voxel;
-  near_solid.max().array() += sf.band_mm + voxel;
-  sf.blocks.resize(blocks.size());
-  tbb::parallel_for(std::size_t{0}, blocks.size(), [&](std::size_t k) {
-    auto& blk = sf.blocks[k];
-    blk.origin = {blocks[k][0] * B, blocks[k][1] * B, blocks[k][2] * B};
-    for (int a = 0; a < B; ++a)
-      for (int b = 0; b < B; ++b)
-        for (int c = 0; c < B; ++c) {
-          const Eigen::Vector3d p = Eigen::Vector3d(blk.origin[0] + a, blk.origin[1] + b, blk.origin[2] + c) * voxel;
-          double f = femur.signed_distance(p, half + sf.band_mm + voxel).distance;
-          if (!std::isfinite(f)) f = sf.band_mm;  // far outside: the block's centre was near the band
-          double s = f;
-          if (f < sf.band_mm && near_solid.contains(p)) s = std::max(f, -solid(p, nullptr));
-          const std::size_t li = static_cast<std::size_t>((a * B + b) * B + c);
-          blk.s[li] = static_cast<float>(std::clamp(s, -sf.band_mm, sf.band_mm));
-          blk.f[li] = static_cast<float>(f);
-        }
-  });
-  for (std::size_t k = 0; k < blocks.size(); ++k)
-    sf.index.emplace(SweptField::key(blocks[k][0], blocks[k][1], blocks[k][2]), static_cast<std::uint32_t>(k));
-  return mesh_field(sf);
-}
 
 }  // namespace
 
 SeedResection seed_resection(const collision::Body& pelvis_body, const collision::Body& femur_body,
                              const anatomy::HipFrames& frames, const std::vector<SeedSweep>& sweeps,
                              const SeedOptions& options) {
+  if (!(options.step_deg > 0) || !std::isfinite(options.step_deg))
+    throw InputError("seed method", fmt::format("the increment must be > 0°, got {}", options.step_deg));
+  if (!(options.sample_spacing_mm > 0) || !std::isfinite(options.sample_spacing_mm))
+    throw InputError("seed method", fmt::format("the sample spacing must be > 0 mm, got {}", options.sample_spacing_mm));
+  if (!(options.voxel_mm > 0) || !(options.threshold_mm >= 0))
+    throw InputError("seed method", "the voxel must be > 0 mm and the threshold ≥ 0 mm");
   SeedResection out;
   SeedDetails& details = out.details;
-  std::vector<Eigen::Vector3d> cloud;
+  const double h = options.sample_spacing_mm;
+  details.sample_spacing_mm = h;
+
+  // --- 1. Contacts at the increments (Fig. 5-14): the triangles of both bones that touch -----
   collision::CollisionRequest rq;
-  rq.mode = collision::NarrowPhase::seed;  // pelvis vertices against femur triangles (Fig. 5-8)
+  rq.mode = collision::NarrowPhase::exact;  // every touching triangle pair, edge crossings included
   rq.touching_threshold_mm = options.threshold_mm;
   rq.want_contacts = true;
-  rq.max_contacts = 200000;
-  std::vector<Eigen::Vector3d> pelvis_points;  // pelvis coordinates, for the closing projection
-  std::vector<std::size_t> sweep_of_point;
+  rq.max_contacts = std::numeric_limits<std::size_t>::max();
+  std::vector<std::int32_t> lid_seeds;
+  struct Increment {
+    double angle_deg = 0;
+    Eigen::Isometry3d pelvis_from_femur;
+    std::vector<std::int32_t> pelvis_seeds;  ///< pelvis triangles in contact
+  };
+  std::vector<std::vector<Increment>> increments(sweeps.size());
+  std::vector<std::vector<Eigen::Isometry3d>> membership_poses(sweeps.size());
   for (std::size_t si = 0; si < sweeps.size(); ++si) {
     const SeedSweep& s = sweeps[si];
-    // θp: the first impinging 1° step (the dissertation's "pathologic angle", 3° in §5.3).
+    // θp: the first impinging step (the dissertation's "pathologic angle", 3° in §5.3).
     std::vector<double> angles;
     for (double a = s.first_deg; a <= s.target_deg + 1e-9; a += options.step_deg) angles.push_back(a);
     if (angles.empty() || angles.back() < s.target_deg - 1e-9) angles.push_back(s.target_deg);
     out.poses.push_back(angles.size());
-    for (double a : angles) {
-      const Eigen::Isometry3d pf = frames.pelvis_from_femur(s.motion.at(a));
-      const auto res = collision::collide(pelvis_body, femur_body, pf, rq);
-      const Eigen::Isometry3d fp = pf.inverse();
-      for (const auto& c : res.contacts) {
-        // Both points of a collision: the femur's (its surface, the lid of the volume) and
-        // the pelvis vertex (how deep the pelvis reaches at this increment).
-        cloud.push_back(fp * c.point_on_femur);
-        cloud.push_back(fp * c.point_on_pelvis);
-        pelvis_points.push_back(c.point_on_pelvis);
-        sweep_of_point.push_back(si);
+    // The step before the first impinging one is free of contact: it starts the membership
+    // sweep (SweptPelvis's advancement bound) and the validation between increments.
+    angles.insert(angles.begin(), angles.front() - options.step_deg);
+    for (std::size_t k = 0; k < angles.size(); ++k) {
+      Increment inc;
+      inc.angle_deg = angles[k];
+      inc.pelvis_from_femur = frames.pelvis_from_femur(s.motion.at(angles[k]));
+      if (k > 0) {
+        const auto res = collision::collide(pelvis_body, femur_body, inc.pelvis_from_femur, rq);
+        details.collision_points += 2 * res.contacts.size();
+        for (const auto& c : res.contacts) {
+          lid_seeds.push_back(c.femur_triangle);
+          inc.pelvis_seeds.push_back(c.pelvis_triangle);
+        }
       }
+      membership_poses[si].push_back(inc.pelvis_from_femur);
+      increments[si].push_back(std::move(inc));
     }
   }
-  details.collision_points = cloud.size();  // two per contact
-  // Close the cone's hollow side (Fig. 5-15): every collision point, as a point of the pelvis,
-  // placed at the end pose of its sweep. (The text says "back to the pathologic angle"; with
-  // the femur rotating from θp to θt, the pose that puts those pelvis points on the far side
-  // of the bone to remove is the final one — docs/resection.md discusses it.)
-  for (std::size_t i = 0; i < pelvis_points.size(); ++i) {
-    const SeedSweep& s = sweeps[sweep_of_point[i]];
-    cloud.push_back(frames.pelvis_from_femur(s.motion.at(s.target_deg)).inverse() * pelvis_points[i]);
+  if (lid_seeds.empty()) return out;  // nothing touches: the planner reports it
+
+  // --- 2. The boundary, sampled at one spacing on both bones ---------------------------------
+  // Membership in the pelvis at some increment: min_k P(pose_k · p) (swept_volume.hpp).
+  const SweptPelvis swept(pelvis_body, membership_poses, frames.head_centre_mm, 0.0);
+  const double grid_step = 0.5 * h;
+  auto femur_value = [&](const Eigen::Vector3d& p) {
+    const double f = femur_body.signed_distance(p, 30.0).distance;
+    return std::isfinite(f) ? f : 30.0;  // +inf: farther than 30 mm, outside
+  };
+  auto femur_normal = [&](const Eigen::Vector3d& p) {
+    const auto sd = femur_body.signed_distance(p, 30.0);
+    if (sd.triangle < 0) return Eigen::Vector3d(Eigen::Vector3d::Zero());
+    return Eigen::Vector3d(femur_body.mesh().scaled_normal(static_cast<std::size_t>(sd.triangle)).normalized());
+  };
+  auto pelvis_normal = [](const SweptPelvis& u, const Eigen::Vector3d& p) {
+    Eigen::Vector3d g;
+    u.exact(p, &g);
+    return g.allFinite() ? g : Eigen::Vector3d(Eigen::Vector3d::Zero());
+  };
+  // The lid: the femur surface inside the pelvis at some increment; it ends where the pelvis
+  // surface crosses it.
+  std::size_t lid_triangles = 0;
+  SeedPatchTest lid_test{[&](const Eigen::Vector3d& p) { return swept.value(p, -1.0, 1.0); },
+                         [&](const Eigen::Vector3d& p) { return pelvis_normal(swept, p); }};
+  auto lid = seed_grow_patch(femur_body, lid_seeds, Eigen::Isometry3d::Identity(), grid_step, lid_test, true, &lid_triangles);
+  details.lid_triangles = lid_triangles;
+  // The bottom: the pelvis surface of every increment inside the femur, kept where no other
+  // increment's pelvis covers it — the envelope of the stacked pelvis positions. (At the end
+  // pose this is the dissertation's projection of the collision points onto the cone's hollow
+  // side; the earlier increments add the groove that the pelvis's nearest edge cuts on its
+  // way, which the end pose alone does not cover.)
+  std::vector<SeedSample> bottom;
+  for (std::size_t si = 0; si < sweeps.size(); ++si)
+    for (std::size_t k = 0; k < increments[si].size(); ++k) {
+      const auto& inc = increments[si][k];
+      if (inc.pelvis_seeds.empty()) continue;
+      // Every increment but this one.
+      std::vector<std::vector<Eigen::Isometry3d>> others;
+      for (std::size_t sj = 0; sj < sweeps.size(); ++sj) {
+        const auto& poses = membership_poses[sj];
+        if (sj != si) {
+          others.push_back(poses);
+          continue;
+        }
+        if (k > 0) others.emplace_back(poses.begin(), poses.begin() + static_cast<std::ptrdiff_t>(k));
+        if (k + 1 < poses.size()) others.emplace_back(poses.begin() + static_cast<std::ptrdiff_t>(k) + 1, poses.end());
+      }
+      const SweptPelvis other(pelvis_body, std::move(others), frames.head_centre_mm, 0.0);
+      SeedPatchTest test{[&](const Eigen::Vector3d& p) { return std::max(femur_value(p), -other.value(p, -1.0, 1.0)); },
+                         [&](const Eigen::Vector3d& p) {
+                           return femur_value(p) >= -other.value(p, -1.0, 1.0) ? femur_normal(p) : pelvis_normal(other, p);
+                         }};
+      std::size_t sampled = 0;
+      auto part = seed_grow_patch(pelvis_body, inc.pelvis_seeds, inc.pelvis_from_femur.inverse(), grid_step, test, false, &sampled);
+      details.bottom_triangles += sampled;
+      bottom.insert(bottom.end(), part.begin(), part.end());
+    }
+  // The spacing filter over both sets, rim points first, then the lid, then the bottom: near the
+  // rim, where lid and bottom meet, the first kept point stands for both.
+  std::vector<SeedSample> all;
+  for (int pass = 0; pass < 3; ++pass)
+    for (const auto* set : {&lid, &bottom})
+      for (const auto& x : *set)
+        if ((pass == 0 && x.rim) || (pass == 1 && !x.rim && x.on_femur) || (pass == 2 && !x.rim && !x.on_femur)) all.push_back(x);
+  const double min_distance = 0.75 * h;
+  const auto cloud = seed_space_samples(all, min_distance);
+  details.lid_points = static_cast<std::size_t>(
+      std::count_if(cloud.begin(), cloud.end(), [](const SeedSample& x) { return x.on_femur; }));
+  details.projected_points = cloud.size() - details.lid_points;
+  details.cloud_points = cloud.size();
+  if (details.lid_points == 0 || details.projected_points == 0) return out;
+
+  // --- 3. Ball pivoting, checked closure, smoothing (Fig. 5-17) ------------------------------
+  // The filter leaves every candidate within 0.75 h of a kept sample and candidates lie on a
+  // grid of step h/2 (any surface point within h/(2√3) of one), so every surface point is within
+  // ≈ 1.04 h of a sample: a ball of 1.25 h rests on the sampling's Delaunay triangles; 2 h and
+  // 3 h bridge what the rim's crease leaves.
+  std::vector<Eigen::Vector3d> points, normals;
+  points.reserve(cloud.size());
+  normals.reserve(cloud.size());
+  for (const auto& s : cloud) {
+    points.push_back(s.p);
+    normals.push_back(s.n);
   }
-  details.projected_points = pelvis_points.size();
   BallPivotingOptions bo;
+  bo.radii_mm = {1.25 * h, 2.0 * h, 3.0 * h};
   bo.smoothing_iterations = options.smoothing_iterations;
-  bo.downsample_mm = std::max(0.3, options.voxel_mm);
-  auto bpa = ball_pivoting_surface(cloud, bo);
-  details.cloud_points = bpa.points;
-  details.ball_radii_mm = bpa.radii_mm;
-  details.bpa_triangles = bpa.mesh.triangles.size();
-  details.bpa_boundary_edges = bpa.mesh.triangles.empty() ? 0 : mesh::check_mesh(bpa.mesh).boundary_edges;
-  details.bpa_surface = bpa.mesh;
-  if (bpa.mesh.triangles.empty()) return out;
-  auto solid = std::make_shared<WindingSolid>(details.bpa_surface);
+  bo.max_hole_perimeter_mm = options.max_hole_spacings * h;
+  auto bpa = ball_pivoting_surface(points, normals, bo);
+  details.ball_radii_mm = bo.radii_mm;
+  details.bpa_triangles = bpa.bpa_triangles;
+  details.bpa_boundary_edges = bpa.bpa_boundary_edges;
+  details.non_manifold_triangles_removed = bpa.non_manifold_triangles_removed;
+  details.holes_filled = bpa.holes_filled;
+  details.largest_hole_perimeter_mm = bpa.largest_hole_perimeter_mm;
+  details.fill_area_mm2 = bpa.fill_area_mm2;
+  details.surface_area_mm2 = bpa.area_mm2;
+  details.closed = true;  // ball_pivoting_surface throws otherwise
+  details.closure = bpa.holes_filled == 0 && bpa.non_manifold_triangles_removed == 0
+                        ? "closed as pivoted"
+                        : fmt::format("repaired: {} non-manifold facets removed, {} holes filled ({:.1f} mm2)",
+                                      bpa.non_manifold_triangles_removed, bpa.holes_filled, bpa.fill_area_mm2);
+  details.surface_volume_mm3 = mesh::signed_volume(bpa.mesh);
+
+  // --- 4. Dilation by the threshold plus the reconstruction error ---------------------------
+  // The reconstruction error: how far boundary points lie outside the fitted surface — the
+  // samples themselves (what smoothing and the fans moved) and the pelvis surface inside the
+  // femur half-way between increments (what the 1° stacking leaves between its contours).
+  std::vector<Eigen::Vector3d> validation;
+  for (const auto& c : cloud) validation.push_back(c.p);
+  for (std::size_t si = 0; si < sweeps.size(); ++si) {
+    const SeedSweep& s = sweeps[si];
+    const auto& incs = increments[si];
+    for (std::size_t k = 0; k + 1 < incs.size(); ++k) {
+      std::vector<std::int32_t> seeds = incs[k].pelvis_seeds;
+      seeds.insert(seeds.end(), incs[k + 1].pelvis_seeds.begin(), incs[k + 1].pelvis_seeds.end());
+      if (seeds.empty()) continue;
+      const double mid_deg = 0.5 * (incs[k].angle_deg + incs[k + 1].angle_deg);
+      const Eigen::Isometry3d mid = frames.pelvis_from_femur(s.motion.at(mid_deg));
+      std::size_t sampled = 0;
+      const SeedPatchTest inside_femur{femur_value, {}};
+      for (const auto& v : seed_grow_patch(pelvis_body, seeds, mid.inverse(), grid_step, inside_femur, false, &sampled))
+        validation.push_back(v.p);
+    }
+  }
+  details.validation_points = validation.size();
+  auto solid = std::make_shared<SeedSolid>(bpa.mesh, 0.0, femur_body);
+  std::vector<double> outside(validation.size(), 0.0);
+  tbb::parallel_for(std::size_t{0}, validation.size(),
+                    [&](std::size_t i) { outside[i] = std::max(0.0, solid->grown(validation[i])); });
+  details.reconstruction_error_mm = *std::max_element(outside.begin(), outside.end());
+  details.dilation_mm = options.threshold_mm + details.reconstruction_error_mm;
+  solid = std::make_shared<SeedSolid>(bpa.mesh, details.dilation_mm, femur_body);
+  details.bpa_surface = std::move(bpa.mesh);
   out.solid = [solid](const Eigen::Vector3d& p, Eigen::Vector3d* g) { return (*solid)(p, g); };
-  // The enclosed volume as a level set (voxel ≥ 0.4 mm: the winding number costs one pass over
-  // the surface per sample), meshed watertight — the closed resection surface.
-  const double v = std::max(0.4, options.voxel_mm);
+
+  // --- 5. The resection field S = max(solid, F) around the solid -------------------------------
+  const double v = options.voxel_mm;
+  const double band = 3 * v;
   details.closure_voxel_mm = v;
   Eigen::AlignedBox3d box = mesh::bounding_box(details.bpa_surface);
-  box.min().array() -= 4 * v;
-  box.max().array() += 4 * v;
-  out.field = sample_field(blocks_covering(box, v), v, 3 * v, [&](const Eigen::Vector3d& p) {
+  box.min().array() -= details.dilation_mm + 4 * v;
+  box.max().array() += details.dilation_mm + 4 * v;
+  auto blocks = blocks_covering(box, v);
+  {
+    // Only blocks that can hold a voxel with S inside the band (1-Lipschitz bound at the centre).
+    constexpr int B = SweptField::kBlock;
+    const double half = 0.5 * std::sqrt(3.0) * (B - 1) * v;
+    std::vector<std::uint8_t> keep(blocks.size(), 0);
+    tbb::parallel_for(std::size_t{0}, blocks.size(), [&](std::size_t k) {
+      const Eigen::Vector3d c = (Eigen::Vector3d(blocks[k][0], blocks[k][1], blocks[k][2]) * B +
+                                 Eigen::Vector3d::Constant((B - 1) / 2.0)) * v;
+      keep[k] = solid->grown(c) < half + band ? 1 : 0;
+    });
+    std::vector<std::array<std::int32_t, 3>> kept;
+    for (std::size_t k = 0; k < blocks.size(); ++k)
+      if (keep[k]) kept.push_back(blocks[k]);
+    blocks = std::move(kept);
+  }
+  out.field = sample_field(std::move(blocks), v, band, [&](const Eigen::Vector3d& p) {
     // Only bone can be removed: the solid is clipped by the femur.
     const double f = femur_body.signed_distance(p).distance;
-    return std::pair<double, double>{std::max((*solid)(p, nullptr), f), f};
+    return std::pair<double, double>{std::max(solid->grown(p), f), f};
   });
-  out.femur_resected = resample_difference(femur_body, *solid, mesh::bounding_box(details.bpa_surface), v);
+  out.field->margin_mm = details.dilation_mm;
   return out;
 }
 
