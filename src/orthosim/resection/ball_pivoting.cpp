@@ -106,27 +106,10 @@ std::size_t fill_boundary_loops(mesh::TriangleMesh& m, std::vector<double>* peri
       }
     }
   std::size_t loops = 0;
-  for (const auto& start : boundary) {
-    auto& first_list = out_of[start[0]];
-    auto it = std::find(first_list.begin(), first_list.end(), start[1]);
-    if (it == first_list.end()) continue;  // already walked
-    first_list.erase(it);
-    std::vector<std::int32_t> loop{start[0]};
-    std::int32_t at = start[1];
-    bool closed = true;
-    while (at != start[0]) {
-      loop.push_back(at);
-      auto& next = out_of[at];
-      if (next.empty() || loop.size() > boundary.size()) {
-        closed = false;  // an open chain (inconsistent orientation): left for the check to report
-        break;
-      }
-      const std::int32_t to = next.front();
-      next.erase(next.begin());
-      at = to;
-    }
-    if (!closed || loop.size() < 3) continue;
-    // The fill must traverse each boundary edge u→v as v→u.
+  // Closes one simple loop whose boundary half-edges run loop[i] → loop[i + 1]: the fill
+  // traverses each as loop[i + 1] → loop[i].
+  auto fill = [&](const std::vector<std::int32_t>& loop) {
+    if (loop.size() < 3) return;
     double perimeter = 0;
     Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
     for (std::size_t i = 0; i < loop.size(); ++i) {
@@ -136,7 +119,8 @@ std::size_t fill_boundary_loops(mesh::TriangleMesh& m, std::vector<double>* peri
       centroid += a;
     }
     if (perimeters) perimeters->push_back(perimeter);
-    if (loop.size() == 3) {
+    if (loop.size() == 3 && half.count(bpa_half_edge_key(loop[0], loop[2])) == 0 &&
+        half.count(bpa_half_edge_key(loop[2], loop[1])) == 0 && half.count(bpa_half_edge_key(loop[1], loop[0])) == 0) {
       m.triangles.push_back({loop[0], loop[2], loop[1]});
     } else {
       const auto c = static_cast<std::int32_t>(m.vertices.size());
@@ -144,6 +128,35 @@ std::size_t fill_boundary_loops(mesh::TriangleMesh& m, std::vector<double>* peri
       for (std::size_t i = 0; i < loop.size(); ++i) m.triangles.push_back({loop[(i + 1) % loop.size()], loop[i], c});
     }
     ++loops;
+  };
+  for (const auto& start : boundary) {
+    auto& first_list = out_of[start[0]];
+    auto it = std::find(first_list.begin(), first_list.end(), start[1]);
+    if (it == first_list.end()) continue;  // already walked
+    first_list.erase(it);
+    // Walk the boundary; a vertex met twice (two holes touching at a point) splits off the
+    // simple loop between its two visits, so every fan closes a simple loop.
+    std::vector<std::int32_t> loop{start[0]};
+    std::unordered_map<std::int32_t, std::size_t> position{{start[0], 0}};
+    std::int32_t at = start[1];
+    std::size_t guard = 0;
+    while (true) {
+      const auto seen = position.find(at);
+      if (seen != position.end()) {
+        std::vector<std::int32_t> sub(loop.begin() + static_cast<std::ptrdiff_t>(seen->second), loop.end());
+        for (auto v : sub) position.erase(v);
+        loop.resize(seen->second);
+        fill(sub);
+        if (at == start[0] && loop.empty()) break;
+      }
+      position[at] = loop.size();
+      loop.push_back(at);
+      auto& next = out_of[at];
+      if (next.empty() || ++guard > boundary.size()) break;  // an open chain: left for the check to report
+      const std::int32_t to = next.front();
+      next.erase(next.begin());
+      at = to;
+    }
   }
   return loops;
 }
@@ -190,12 +203,22 @@ BallPivotingResult ball_pivoting_surface(const std::vector<Eigen::Vector3d>& poi
   }
   out.bpa_boundary_edges = mesh::check_mesh(surface).boundary_edges;
 
+  // Fill; where a fan made an edge non-manifold (ball pivoting left an edge used twice in one
+  // direction), drop the facets on such edges and fill again — a few rounds at most.
   std::vector<double> perimeters;
-  const std::size_t before_fill = surface.triangles.size();
-  out.holes_filled = fill_boundary_loops(surface, &perimeters);
-  out.fill_triangles = surface.triangles.size() - before_fill;
+  for (int round = 0; round < 4; ++round) {
+    const std::size_t before_fill = surface.triangles.size();
+    out.holes_filled += fill_boundary_loops(surface, &perimeters);
+    out.fill_triangles += surface.triangles.size() - before_fill;
+    for (std::size_t t = before_fill; t < surface.triangles.size(); ++t) out.fill_area_mm2 += 0.5 * surface.scaled_normal(t).norm();
+    if (mesh::check_mesh(surface).non_manifold_edges == 0) break;
+    auto o3fix = bpa_to_open3d(surface);
+    const std::size_t before = o3fix->triangles_.size();
+    o3fix->RemoveNonManifoldEdges();
+    out.non_manifold_triangles_removed += before - o3fix->triangles_.size();
+    surface = bpa_from_open3d(*o3fix);
+  }
   for (double p : perimeters) out.largest_hole_perimeter_mm = std::max(out.largest_hole_perimeter_mm, p);
-  for (std::size_t t = before_fill; t < surface.triangles.size(); ++t) out.fill_area_mm2 += 0.5 * surface.scaled_normal(t).norm();
   out.bowtie_vertices_split = bpa_split_bowties(surface);
   if (out.largest_hole_perimeter_mm > options.max_hole_perimeter_mm)
     throw ComputationError(fmt::format("ball pivoting: a hole of {:.1f} mm perimeter (more than {:.1f} mm) is not "

@@ -42,10 +42,10 @@ struct SeedPatchTest {
 /// (bisection) is a rim point whose normal bisects the two surfaces' normals: ball pivoting
 /// with the meshes' normals alone cannot turn the crease between lid and bottom (the facets
 /// there would face away from one side's normals). Points and normals are mapped by
-/// `to_femur`. Breadth-first by waves, each wave in parallel; the output order is deterministic.
+/// `to_femur` and moved by `offset` along the facet's normal. Breadth-first by waves, each wave in parallel; the output order is deterministic.
 std::vector<SeedSample> seed_grow_patch(const collision::Body& body, const std::vector<std::int32_t>& seeds,
-                                        const Eigen::Isometry3d& to_femur, double step, const SeedPatchTest& test,
-                                        bool on_femur, std::size_t* triangles_sampled) {
+                                        const Eigen::Isometry3d& to_femur, double offset, double step,
+                                        const SeedPatchTest& test, bool on_femur, std::size_t* triangles_sampled) {
   const auto& m = body.mesh();
   const auto& topo = body.topology();
   std::vector<std::uint8_t> visited(m.triangles.size(), 0);
@@ -64,10 +64,13 @@ std::vector<SeedSample> seed_grow_patch(const collision::Body& body, const std::
     std::vector<std::uint8_t> any_inside(frontier.size(), 0);
     tbb::parallel_for(std::size_t{0}, frontier.size(), [&](std::size_t i) {
       const auto t = static_cast<std::size_t>(frontier[i]);
-      const Eigen::Vector3d a = to_femur * m.corner(t, 0), b = to_femur * m.corner(t, 1), c = to_femur * m.corner(t, 2);
+      Eigen::Vector3d a = to_femur * m.corner(t, 0), b = to_femur * m.corner(t, 1), c = to_femur * m.corner(t, 2);
       const Eigen::Vector3d sn = (b - a).cross(c - a);
       if (!(sn.norm() > 0)) return;  // degenerate: its neighbours are reached through the others
       const Eigen::Vector3d n = sn.normalized();
+      a += offset * n;
+      b += offset * n;
+      c += offset * n;
       const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
       const int g = std::max(1, static_cast<int>(std::ceil(longest / step)));
       auto at = [&](int u, int v) { return Eigen::Vector3d(a + (b - a) * (static_cast<double>(u) / g) + (c - a) * (static_cast<double>(v) / g)); };
@@ -276,8 +279,16 @@ SeedResection seed_resection(const collision::Body& pelvis_body, const collision
 
   // --- 2. The boundary, sampled at one spacing on both bones ---------------------------------
   // Membership in the pelvis at some increment: min_k P(pose_k · p) (swept_volume.hpp).
-  const SweptPelvis swept(pelvis_body, membership_poses, frames.head_centre_mm, 0.0);
-  const double grid_step = 0.5 * h;
+  // The pelvis grown by the touching threshold t: what the closed loop must clear is every femur
+  // point within t of the pelvis at some pose, so both boundaries are those of F ∩ (P ⊕ t) —
+  // the lid reaches as far as the pelvis comes within t (a grazing contact touches a wide, thin
+  // zone that growing the fitted solid by t afterwards would not reach), the bottom is the
+  // pelvis surface moved out by t.
+  const double t_mm = options.threshold_mm;
+  const SweptPelvis swept(pelvis_body, membership_poses, frames.head_centre_mm, t_mm);
+  // Values are needed exactly only near 0 (bisection); the sweep skips poses farther than this.
+  const double clamp = 0.5 * h;
+  const double grid_step = 0.6 * h;
   auto femur_value = [&](const Eigen::Vector3d& p) {
     const double f = femur_body.signed_distance(p, 30.0).distance;
     return std::isfinite(f) ? f : 30.0;  // +inf: farther than 30 mm, outside
@@ -295,9 +306,9 @@ SeedResection seed_resection(const collision::Body& pelvis_body, const collision
   // The lid: the femur surface inside the pelvis at some increment; it ends where the pelvis
   // surface crosses it.
   std::size_t lid_triangles = 0;
-  SeedPatchTest lid_test{[&](const Eigen::Vector3d& p) { return swept.value(p, -1.0, 1.0); },
+  SeedPatchTest lid_test{[&](const Eigen::Vector3d& p) { return swept.value(p, -clamp, clamp); },
                          [&](const Eigen::Vector3d& p) { return pelvis_normal(swept, p); }};
-  auto lid = seed_grow_patch(femur_body, lid_seeds, Eigen::Isometry3d::Identity(), grid_step, lid_test, true, &lid_triangles);
+  auto lid = seed_grow_patch(femur_body, lid_seeds, Eigen::Isometry3d::Identity(), 0.0, grid_step, lid_test, true, &lid_triangles);
   details.lid_triangles = lid_triangles;
   // The bottom: the pelvis surface of every increment inside the femur, kept where no other
   // increment's pelvis covers it — the envelope of the stacked pelvis positions. (At the end
@@ -320,13 +331,18 @@ SeedResection seed_resection(const collision::Body& pelvis_body, const collision
         if (k > 0) others.emplace_back(poses.begin(), poses.begin() + static_cast<std::ptrdiff_t>(k));
         if (k + 1 < poses.size()) others.emplace_back(poses.begin() + static_cast<std::ptrdiff_t>(k) + 1, poses.end());
       }
-      const SweptPelvis other(pelvis_body, std::move(others), frames.head_centre_mm, 0.0);
-      SeedPatchTest test{[&](const Eigen::Vector3d& p) { return std::max(femur_value(p), -other.value(p, -1.0, 1.0)); },
-                         [&](const Eigen::Vector3d& p) {
-                           return femur_value(p) >= -other.value(p, -1.0, 1.0) ? femur_normal(p) : pelvis_normal(other, p);
+      const SweptPelvis other(pelvis_body, std::move(others), frames.head_centre_mm, t_mm);
+      auto bottom_value = [&](const Eigen::Vector3d& p) {
+        const double f = femur_value(p);
+        if (f >= 0) return f;  // outside the bone: the sign is all that matters
+        return std::max(f, -other.value(p, -clamp, clamp));
+      };
+      SeedPatchTest test{bottom_value, [&](const Eigen::Vector3d& p) {
+                           return femur_value(p) >= -other.value(p, -clamp, clamp) ? femur_normal(p) : pelvis_normal(other, p);
                          }};
       std::size_t sampled = 0;
-      auto part = seed_grow_patch(pelvis_body, inc.pelvis_seeds, inc.pelvis_from_femur.inverse(), grid_step, test, false, &sampled);
+      auto part = seed_grow_patch(pelvis_body, inc.pelvis_seeds, inc.pelvis_from_femur.inverse(), t_mm, grid_step, test,
+                                  false, &sampled);
       details.bottom_triangles += sampled;
       bottom.insert(bottom.end(), part.begin(), part.end());
     }
@@ -347,8 +363,8 @@ SeedResection seed_resection(const collision::Body& pelvis_body, const collision
 
   // --- 3. Ball pivoting, checked closure, smoothing (Fig. 5-17) ------------------------------
   // The filter leaves every candidate within 0.75 h of a kept sample and candidates lie on a
-  // grid of step h/2 (any surface point within h/(2√3) of one), so every surface point is within
-  // ≈ 1.04 h of a sample: a ball of 1.25 h rests on the sampling's Delaunay triangles; 2 h and
+  // grid of step 0.6 h (any surface point within 0.6 h/√3 of one), so every surface point is
+  // within ≈ 1.1 h of a sample: a ball of 1.25 h rests on the sampling's Delaunay triangles; 2 h and
   // 3 h bridge what the rim's crease leaves.
   std::vector<Eigen::Vector3d> points, normals;
   points.reserve(cloud.size());
@@ -394,7 +410,7 @@ SeedResection seed_resection(const collision::Body& pelvis_body, const collision
       const Eigen::Isometry3d mid = frames.pelvis_from_femur(s.motion.at(mid_deg));
       std::size_t sampled = 0;
       const SeedPatchTest inside_femur{femur_value, {}};
-      for (const auto& v : seed_grow_patch(pelvis_body, seeds, mid.inverse(), grid_step, inside_femur, false, &sampled))
+      for (const auto& v : seed_grow_patch(pelvis_body, seeds, mid.inverse(), t_mm, grid_step, inside_femur, false, &sampled))
         validation.push_back(v.p);
     }
   }
@@ -404,8 +420,10 @@ SeedResection seed_resection(const collision::Body& pelvis_body, const collision
   tbb::parallel_for(std::size_t{0}, validation.size(),
                     [&](std::size_t i) { outside[i] = std::max(0.0, solid->grown(validation[i])); });
   details.reconstruction_error_mm = *std::max_element(outside.begin(), outside.end());
+  // The threshold is in the sampled boundary already (the pelvis grown by t); the fit is grown
+  // by its measured error.
   details.dilation_mm = options.threshold_mm + details.reconstruction_error_mm;
-  solid = std::make_shared<SeedSolid>(bpa.mesh, details.dilation_mm, femur_body);
+  solid = std::make_shared<SeedSolid>(bpa.mesh, details.reconstruction_error_mm, femur_body);
   details.bpa_surface = std::move(bpa.mesh);
   out.solid = [solid](const Eigen::Vector3d& p, Eigen::Vector3d* g) { return (*solid)(p, g); };
 

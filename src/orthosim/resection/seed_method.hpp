@@ -48,7 +48,7 @@ struct SeedOptions {
   int smoothing_iterations = 10;  ///< Taubin smoothing of the ball-pivoting surface (Fig. 5-17C)
   double voxel_mm = 0.25;      ///< level-set voxel of the resection field
   /// Spacing of the boundary samples, the same on both bones. Ball radii are 1.25, 2 and 3 times
-  /// it (each sample has a neighbour within ≈ 1.05 spacings, see seed_method.cpp).
+  /// it (every surface point lies within ≈ 1.1 spacings of a sample, see seed_method.cpp).
   double sample_spacing_mm = 0.3;
   /// Holes of the ball-pivoting surface longer than this many spacings around are not repaired
   /// (ComputationError): the cloud did not describe a closed volume there.
