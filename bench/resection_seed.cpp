@@ -1,0 +1,121 @@
+// The seed method (issue 22 item 3), closed loop of the target motion only: on the default cam
+// hip phantom (65k-facet femur; target the healthy phantom's ir90; issue 22: < 10 s) and on the
+// real CT hip libhip_m1_l (55.6k-facet femur; target its current ir90 + 5°; issue 22: < 20 s
+// on a 70k-facet femur; read from $ORTHOSIM_REAL_DATA or ../shared/data/real). Counters: the volume reported and the femur's volume change, facets
+// before and after, the ROM before and after, the stage times. The real case is skipped when
+// ../shared/data/real is absent.
+#include <benchmark/benchmark.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <optional>
+
+#include "orthosim/anatomy/frames.hpp"
+#include "orthosim/phantom/hip_phantom.hpp"
+#include "orthosim/resection/resection.hpp"
+#include "orthosim/rom/articular.hpp"
+#include "orthosim/rom/hip_setup.hpp"
+#include "orthosim/rom/motion.hpp"
+
+namespace {
+using namespace orthosim;
+using namespace orthosim::resection;
+
+struct SeedBenchCase {
+  mesh::TriangleMesh pelvis, femur;
+  HipModel hip;
+  double target_deg = 0;
+};
+
+const SeedBenchCase& cam_case() {
+  static const SeedBenchCase c = [] {
+    SeedBenchCase s;
+    phantom::HipPhantomParameters p;
+    p.variant = phantom::HipVariant::kCam;
+    auto cam = phantom::make_hip_phantom(p);
+    s.pelvis = cam.pelvis;
+    s.femur = cam.femur;
+    s.hip.frames = anatomy::build_hip_frames(cam.landmarks, {}, &s.pelvis, &s.femur);
+    const auto healthy = phantom::make_hip_phantom({});
+    rom::RomOptions o;
+    const auto h = rom::prepare_hip(healthy.pelvis, healthy.femur, healthy.landmarks, {}, o, "pelvis", "femur");
+    s.target_deg = rom::simulate_motion(h->model, rom::builtin_motion("ir90"), o).search.rom_deg;
+    return s;
+  }();
+  return c;
+}
+
+const std::optional<SeedBenchCase>& real_case() {
+  static const std::optional<SeedBenchCase> c = []() -> std::optional<SeedBenchCase> {
+    // The benchmarks get no ORTHOSIM_SOURCE_DIR: $ORTHOSIM_REAL_DATA, else next to the sources.
+    const char* env = std::getenv("ORTHOSIM_REAL_DATA");
+    const std::filesystem::path root =
+        env ? std::filesystem::path(env)
+            : std::filesystem::path(__FILE__).parent_path().parent_path() / ".." / "shared" / "data" / "real";
+    const std::filesystem::path dir = root / "libhip_m1_l";
+    if (!std::filesystem::exists(dir / "femur.stl")) return std::nullopt;
+    SeedBenchCase s;
+    const auto loaded = rom::load_hip({dir / "pelvis.stl", dir / "femur.stl", dir / "landmarks.mrk.json", LengthUnit::millimetre});
+    s.pelvis = loaded.pelvis;
+    s.femur = loaded.femur;
+    s.hip.frames = anatomy::build_hip_frames(loaded.landmarks, {}, &s.pelvis, &s.femur);
+    s.hip.articular = rom::find_articular_surfaces(s.pelvis, s.femur, s.hip.frames, "pelvis").surfaces;
+    s.hip.pelvis = &s.pelvis;
+    s.hip.femur = &s.femur;
+    ResectionOptions probe;
+    probe.closed_loop_all_six = false;
+    s.target_deg = plan_resection(s.hip, {{"ir90", 0.0}}, probe).closed_loop.at(0).before_deg + 5.0;
+    return s;
+  }();
+  return c;
+}
+
+void run_seed(benchmark::State& state, const SeedBenchCase& c) {
+  HipModel hip = c.hip;
+  hip.pelvis = &c.pelvis;
+  hip.femur = &c.femur;
+  ResectionOptions o;
+  o.method = Method::seed;
+  o.closed_loop_all_six = false;
+  ResectionPlan plan;
+  for (auto _ : state) {
+    plan = plan_resection(hip, {{"ir90", c.target_deg}}, o);
+    benchmark::DoNotOptimize(plan.regions.data());
+  }
+  state.counters["target_deg"] = c.target_deg;
+  state.counters["before_deg"] = plan.closed_loop.at(0).before_deg;
+  state.counters["after_deg"] = plan.closed_loop.at(0).after_deg;
+  state.counters["volume_mm3"] = plan.total_volume_mm3;
+  state.counters["femur_change_mm3"] = plan.femur_volume_before_mm3 - plan.femur_volume_after_mm3;
+  state.counters["facets_before"] = static_cast<double>(c.femur.triangle_count());
+  state.counters["facets_after"] = static_cast<double>(plan.femur_resected.triangle_count());
+  state.counters["closed"] = plan.seed && plan.seed->closed ? 1 : 0;
+  state.counters["rom_before_ms"] = plan.time_rom_before_ms;
+  state.counters["resection_ms"] = plan.time_resection_ms;
+  state.counters["carve_ms"] = plan.time_carve_ms;
+  state.counters["rom_after_ms"] = plan.time_rom_after_ms;
+}
+
+void BM_SeedMethodCamPhantom(benchmark::State& state) { run_seed(state, cam_case()); }
+BENCHMARK(BM_SeedMethodCamPhantom)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_SeedMethodRealHip(benchmark::State& state) {
+  if (!real_case()) {
+    state.SkipWithError("../shared/data/real/libhip_m1_l not found");
+    return;
+  }
+  run_seed(state, *real_case());
+}
+BENCHMARK(BM_SeedMethodRealHip)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // Open3D's OpenMP regions stall with two threads on this machine (DESIGN.md).
+  setenv("OMP_NUM_THREADS", "1", 0);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
