@@ -124,6 +124,7 @@ if(ORTHOSIM_BUILD_BENCH AND NOT ORTHOSIM_SANITIZE)
     add_executable(bench_${name} ${src})
     target_include_directories(bench_${name} PRIVATE ${PROJECT_SOURCE_DIR}/bench)
     target_link_libraries(bench_${name} PRIVATE orthosim benchmark::benchmark fcl Open3D::Open3D)
+    target_compile_definitions(bench_${name} PRIVATE ORTHOSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   endforeach()
 endif()
 

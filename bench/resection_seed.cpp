@@ -47,11 +47,10 @@ const SeedBenchCase& cam_case() {
 
 const std::optional<SeedBenchCase>& real_case() {
   static const std::optional<SeedBenchCase> c = []() -> std::optional<SeedBenchCase> {
-    // The benchmarks get no ORTHOSIM_SOURCE_DIR: $ORTHOSIM_REAL_DATA, else next to the sources.
+    // $ORTHOSIM_REAL_DATA, else the shared data next to the project.
     const char* env = std::getenv("ORTHOSIM_REAL_DATA");
     const std::filesystem::path root =
-        env ? std::filesystem::path(env)
-            : std::filesystem::path(__FILE__).parent_path().parent_path() / ".." / "shared" / "data" / "real";
+        env ? std::filesystem::path(env) : std::filesystem::path(ORTHOSIM_SOURCE_DIR) / ".." / "shared" / "data" / "real";
     const std::filesystem::path dir = root / "libhip_m1_l";
     if (!std::filesystem::exists(dir / "femur.stl")) return std::nullopt;
     SeedBenchCase s;

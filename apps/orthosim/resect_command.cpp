@@ -313,12 +313,27 @@ void run_resect(const ResectArgs& a) {
                   {"flipped_triangles", plan.carve.flipped_triangles}, {"max_residual_mm", plan.carve.max_residual_mm}};
   if (plan.seed) {
     const auto& s = *plan.seed;
-    doc["seed_method"] = {{"collision_points", s.collision_points}, {"projected_points", s.projected_points},
-                          {"cloud_points", s.cloud_points}, {"ball_radii_mm", s.ball_radii_mm},
-                          {"bpa_triangles", s.bpa_triangles}, {"bpa_boundary_edges", s.bpa_boundary_edges},
-                          {"bpa_closed", s.bpa_triangles > 0 && s.bpa_boundary_edges == 0},
-                          {"closure", "generalised winding number level set"},
-                          {"closure_voxel_mm", s.closure_voxel_mm}, {"bpa_file", "resection_bpa.stl"}};
+    doc["seed_method"] = {{"collision_points", s.collision_points},
+                          {"lid_points", s.lid_points},
+                          {"bottom_points", s.projected_points},
+                          {"cloud_points", s.cloud_points},
+                          {"lid_triangles", s.lid_triangles},
+                          {"bottom_triangles", s.bottom_triangles},
+                          {"sample_spacing_mm", s.sample_spacing_mm},
+                          {"ball_radii_mm", s.ball_radii_mm},
+                          {"bpa_triangles", s.bpa_triangles},
+                          {"bpa_boundary_edges", s.bpa_boundary_edges},
+                          {"non_manifold_triangles_removed", s.non_manifold_triangles_removed},
+                          {"holes_filled", s.holes_filled},
+                          {"largest_hole_perimeter_mm", s.largest_hole_perimeter_mm},
+                          {"fill_area_mm2", s.fill_area_mm2},
+                          {"closed", s.closed},
+                          {"closure", s.closure},
+                          {"surface_volume_mm3", s.surface_volume_mm3},
+                          {"reconstruction_error_mm", s.reconstruction_error_mm},
+                          {"dilation_mm", s.dilation_mm},
+                          {"closure_voxel_mm", s.closure_voxel_mm},
+                          {"bpa_file", "resection_bpa.stl"}};
   }
   doc["timing_ms"] = {{"total", total_ms}, {"rom_before", plan.time_rom_before_ms},
                       {"resection", plan.time_resection_ms}, {"carve", plan.time_carve_ms},

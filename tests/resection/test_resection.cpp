@@ -228,7 +228,9 @@ TEST(Plan, SeedMethodGivesAClosedSurfaceAndAClosedLoop) {
   const auto plan = plan_for(f, {{"flexion", 15.0}}, Method::seed);
   ASSERT_TRUE(plan.seed.has_value());
   EXPECT_GT(plan.seed->collision_points, 20u);
-  EXPECT_EQ(2 * plan.seed->projected_points, plan.seed->collision_points);
+  EXPECT_GT(plan.seed->projected_points, 0u);
+  EXPECT_GT(plan.seed->lid_points, 0u);
+  EXPECT_TRUE(plan.seed->closed) << plan.seed->closure;
   EXPECT_GT(plan.seed->bpa_triangles, 20u);
   ASSERT_FALSE(plan.resection.triangles.empty());
   EXPECT_TRUE(mesh::check_mesh(plan.resection).watertight());
