@@ -3,6 +3,7 @@
 // demo exercises exactly the public interface, then writes summary.json and report.html.
 // Everything is built in DIR.partial-<pid> and renamed onto DIR at the end: a failed demo
 // leaves no half-written result behind.
+#include <algorithm>
 #include <unistd.h>
 
 #include <chrono>
@@ -33,12 +34,12 @@ void DemoRun::progress(const std::string& what) const {
   std::cerr << fmt::format("[demo {:6.1f} s] {}: {}\n", elapsed_s(), stage_, what) << std::flush;
 }
 
-std::string DemoRun::run(const std::vector<std::string>& args) const {
+std::string DemoRun::run(const std::vector<std::string>& args, std::initializer_list<int> accepted) const {
   std::string line;
   for (const auto& a : args) line += " " + a;
   progress("orthosim" + line);
   const ChildResult r = run_self(args, staging_);
-  if (r.exit_code != 0) {
+  if (std::find(accepted.begin(), accepted.end(), r.exit_code) == accepted.end()) {
     std::string err = r.err;
     while (!err.empty() && err.back() == '\n') err.pop_back();
     const auto last = err.rfind('\n');

@@ -64,9 +64,11 @@ nlohmann::json stage_resection(DemoRun& run) {
     const std::string out = method == "volume" ? "resection" : "resection/seed_method";
     run.run({"resect", "--pelvis", run.path(dir + "/pelvis_prepared.stl"), "--femur", run.path(dir + "/femur_prepared.stl"),
              "--landmarks", run.path(dir + "/landmarks.mrk.json"), "--target", target_arg, "--method", method, "--out",
-             run.path(out), "--quiet"});
+             run.path(out), "--quiet"},
+            {0, 3});  // 3: planned but short of the target — shown in the summary and the report
     const nlohmann::json plan = run.read_json(out + "/resection.json");
-    result[method] = {{"target", target_arg}, {"total_volume_mm3", plan["total_volume_mm3"]},
+    result[method] = {{"target", target_arg}, {"reached", plan.value("reached", false)},
+                      {"total_volume_mm3", plan["total_volume_mm3"]},
                       {"regions", plan["regions"].size()}, {"closed_loop", plan["closed_loop"]},
                       {"alpha_deg", plan["alpha_deg"]}, {"neck_area_mm2", plan["neck_area_mm2"]},
                       {"timing_ms", plan["timing_ms"]}};

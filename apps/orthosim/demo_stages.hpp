@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <initializer_list>
 #include <string>
 #include <vector>
 
@@ -19,7 +20,8 @@ class DemoRun {
   /// Runs `orthosim args…` as a child in the output directory (so that every path the outputs
   /// record is relative to it and stays valid when it is renamed); returns its stdout; throws
   /// with the child's last error line.
-  std::string run(const std::vector<std::string>& args) const;
+  /// Runs `orthosim args…` in the staging directory; an exit code outside `accepted` fails the stage.
+  std::string run(const std::vector<std::string>& args, std::initializer_list<int> accepted = {0}) const;
   void progress(const std::string& what) const;
   nlohmann::json read_json(const std::filesystem::path& relative) const;
   /// `relative` as the child commands see it (they run inside the output directory).

@@ -1,9 +1,11 @@
-// The seed method (issue 22 item 3), closed loop of the target motion only: on the default cam
-// hip phantom (65k-facet femur; target the healthy phantom's ir90; issue 22: < 10 s) and on the
-// real CT hip libhip_m1_l (55.6k-facet femur; target its current ir90 + 5°; issue 22: < 20 s
-// on a 70k-facet femur; read from $ORTHOSIM_REAL_DATA or ../shared/data/real). Counters: the volume reported and the femur's volume change, facets
-// before and after, the ROM before and after, the stage times. The real case is skipped when
-// ../shared/data/real is absent.
+// Resection plans of issue 22's benchmark table, closed loop of the target motion only, on the
+// default cam hip phantom (65k-facet femur; motion target the healthy phantom's ir90) and on the
+// real CT hip libhip_m1_l (55.6k-facet femur; target its current ir90 + 5°; read from
+// $ORTHOSIM_REAL_DATA or ../shared/data/real, skipped when absent): the seed method (< 10 s on
+// the phantom, < 20 s on a 70k-facet femur), the volume method on the real femur (< 10 s) and
+// the alpha target (alpha:50 on the phantom, alpha:45 on the real femur; < 5 s). Counters: the
+// volume removed and the level set's, facets before and after, ROM or alpha before and after,
+// the stage times.
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
@@ -69,21 +71,29 @@ const std::optional<SeedBenchCase>& real_case() {
   return c;
 }
 
-void run_seed(benchmark::State& state, const SeedBenchCase& c) {
+void run_plan(benchmark::State& state, const SeedBenchCase& c, Method method, std::optional<double> alpha_deg = {}) {
   HipModel hip = c.hip;
   hip.pelvis = &c.pelvis;
   hip.femur = &c.femur;
   ResectionOptions o;
-  o.method = Method::seed;
+  o.method = method;
   o.closed_loop_all_six = false;
+  const Target target = alpha_deg ? Target{"alpha", *alpha_deg} : Target{"ir90", c.target_deg};
   ResectionPlan plan;
   for (auto _ : state) {
-    plan = plan_resection(hip, {{"ir90", c.target_deg}}, o);
+    plan = plan_resection(hip, {target}, o);
     benchmark::DoNotOptimize(plan.regions.data());
   }
-  state.counters["target_deg"] = c.target_deg;
-  state.counters["before_deg"] = plan.closed_loop.at(0).before_deg;
-  state.counters["after_deg"] = plan.closed_loop.at(0).after_deg;
+  state.counters["target_deg"] = target.angle_deg;
+  if (alpha_deg) {
+    state.counters["before_deg"] = plan.alpha_before_deg.value_or(0.0);
+    state.counters["after_deg"] = plan.alpha_after_deg.value_or(0.0);
+  } else {
+    state.counters["before_deg"] = plan.closed_loop.at(0).before_deg;
+    state.counters["after_deg"] = plan.closed_loop.at(0).after_deg;
+  }
+  state.counters["reached"] = plan.reached ? 1 : 0;
+  state.counters["level_set_mm3"] = plan.level_set_volume_mm3;
   state.counters["volume_mm3"] = plan.total_volume_mm3;
   state.counters["femur_change_mm3"] = plan.femur_volume_before_mm3 - plan.femur_volume_after_mm3;
   state.counters["facets_before"] = static_cast<double>(c.femur.triangle_count());
@@ -95,17 +105,32 @@ void run_seed(benchmark::State& state, const SeedBenchCase& c) {
   state.counters["rom_after_ms"] = plan.time_rom_after_ms;
 }
 
-void BM_SeedMethodCamPhantom(benchmark::State& state) { run_seed(state, cam_case()); }
+bool have_real(benchmark::State& state) {
+  if (real_case()) return true;
+  state.SkipWithError("../shared/data/real/libhip_m1_l not found");
+  return false;
+}
+
+void BM_SeedMethodCamPhantom(benchmark::State& state) { run_plan(state, cam_case(), Method::seed); }
 BENCHMARK(BM_SeedMethodCamPhantom)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 void BM_SeedMethodRealHip(benchmark::State& state) {
-  if (!real_case()) {
-    state.SkipWithError("../shared/data/real/libhip_m1_l not found");
-    return;
-  }
-  run_seed(state, *real_case());
+  if (have_real(state)) run_plan(state, *real_case(), Method::seed);
 }
 BENCHMARK(BM_SeedMethodRealHip)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_VolumeMethodRealHip(benchmark::State& state) {
+  if (have_real(state)) run_plan(state, *real_case(), Method::volume);
+}
+BENCHMARK(BM_VolumeMethodRealHip)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_AlphaTargetCamPhantom(benchmark::State& state) { run_plan(state, cam_case(), Method::volume, 50.0); }
+BENCHMARK(BM_AlphaTargetCamPhantom)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_AlphaTargetRealHip(benchmark::State& state) {
+  if (have_real(state)) run_plan(state, *real_case(), Method::volume, 45.0);
+}
+BENCHMARK(BM_AlphaTargetRealHip)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 
