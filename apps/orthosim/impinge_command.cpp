@@ -3,6 +3,8 @@
 #include <chrono>
 #include <cmath>
 #include <iostream>
+#include <memory>
+#include <optional>
 #include <string>
 
 #include <fmt/format.h>
@@ -20,6 +22,7 @@
 #include "orthosim/core/transform.hpp"
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/io.hpp"
+#include "orthosim/rom/articular.hpp"
 
 namespace orthosim::cli {
 namespace {
@@ -38,6 +41,7 @@ struct ImpingeOptions {
   HipFrameArgs frame;
   std::string units = "mm";
   double flexion = 0, abduction = 0, rotation = 0;
+  bool include_articular = false;
 };
 
 /// POSE.json: {"pelvis_from_femur": [[4 numbers] x 4]} (row-major, mm).
@@ -82,6 +86,7 @@ void run(const ImpingeOptions& o) {
   collision::BodyOptions pelvis_options, femur_options;
   pelvis_options.d0_mm = femur_options.d0_mm = o.d0;
   nlohmann::json anatomical;
+  std::shared_ptr<const rom::ArticularSurfaces> articular;
   if (!o.landmarks.empty()) {
     // Femur posed by joint angles about the hip centre: FHC on HC (§5.2, neutral = frames
     // superimposed); the centres also enable radial-interval pruning.
@@ -94,6 +99,17 @@ void run(const ImpingeOptions& o) {
     femur_options.rotation_centre = frames.head_centre_mm;
     for (const auto& w : frames.warnings) std::cerr << "orthosim: warning: " << w << "\n";
     for (const auto& n : frames.notes) std::cerr << "orthosim: note: " << n << "\n";
+    // The head's and the socket's articular surfaces: a contact between them is the joint, not
+    // an impingement (as `orthosim rom`; rom/articular.hpp).
+    const rom::ArticularSearch search = rom::find_articular_surfaces(pelvis_mesh, femur_mesh, frames, o.pelvis);
+    articular = search.surfaces;
+    if (articular) {
+      pelvis_options.articular_triangles = articular->acetabulum.articular_triangles;
+      femur_options.articular_triangles = articular->femur_triangles;
+    } else {
+      std::cerr << "orthosim: warning: articular surfaces not found (" << search.why_not
+                << "): every contact counts as impingement\n";
+    }
     anatomical = {{"side", anatomy::to_string(frames.side)},
                   {"flexion_deg", o.flexion},
                   {"abduction_deg", o.abduction},
@@ -110,18 +126,43 @@ void run(const ImpingeOptions& o) {
   const auto& pelvis = bodies.pelvis;
   const auto& femur = bodies.femur;
   const auto t1 = std::chrono::steady_clock::now();
+  rq.exclude_articular_pairs = !o.include_articular;
   const auto r = collision::collide(*pelvis, *femur, pose, rq);
   const auto t2 = std::chrono::steady_clock::now();
+  // What the exclusion left out: the head against the socket (counted, never an impingement).
+  std::optional<std::size_t> articular_contacts;
+  if (articular && !o.include_articular) {
+    collision::CollisionRequest all = rq;
+    all.exclude_articular_pairs = false;
+    all.want_contacts = false;
+    all.want_distance = false;
+    all.want_penetration_depth = false;
+    articular_contacts = collision::collide(*pelvis, *femur, pose, all).contact_count - r.contact_count;
+  } else if (articular) {
+    std::size_t n = 0;
+    for (const auto& c : r.contacts)
+      n += articular->femur_articular(c.femur_triangle) && articular->pelvis_articular(c.pelvis_triangle) ? 1 : 0;
+    articular_contacts = n;
+  }
   const double build_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
   const double query_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
 
   if (!o.contacts.empty()) {
     write_file_atomically(o.contacts, [&](std::ostream& out) {
-      out << "pelvis_x,pelvis_y,pelvis_z,femur_x,femur_y,femur_z,signed_distance_mm,pelvis_triangle,femur_triangle\n";
+      // With the articular surfaces known: whether the contact is articular (head on socket)
+      // and which part of the pelvis it lies on (socket, rim, outside).
+      out << "pelvis_x,pelvis_y,pelvis_z,femur_x,femur_y,femur_z,signed_distance_mm,pelvis_triangle,femur_triangle"
+          << (articular ? ",articular,pelvis_part,femur_on_head" : "") << "\n";
       for (const auto& c : r.contacts) {
-        out << fmt::format("{},{},{},{},{},{},{},{},{}\n", c.point_on_pelvis.x(), c.point_on_pelvis.y(),
+        out << fmt::format("{},{},{},{},{},{},{},{},{}", c.point_on_pelvis.x(), c.point_on_pelvis.y(),
                            c.point_on_pelvis.z(), c.point_on_femur.x(), c.point_on_femur.y(), c.point_on_femur.z(),
                            c.signed_distance_mm, c.pelvis_triangle, c.femur_triangle);
+        if (articular) {
+          const bool on_head = articular->femur_articular(c.femur_triangle);
+          out << fmt::format(",{},{},{}", on_head && articular->pelvis_articular(c.pelvis_triangle) ? 1 : 0,
+                             anatomy::to_string(articular->pelvis_part(c.pelvis_triangle)), on_head ? 1 : 0);
+        }
+        out << "\n";
       }
     });
   }
@@ -139,6 +180,9 @@ void run(const ImpingeOptions& o) {
     doc["penetrating"] = r.penetrating;
     doc["min_signed_distance_mm"] = finite_or_null(r.min_signed_distance_mm);
     doc["contact_count"] = r.contact_count;
+    doc["articular_surfaces"] = articular != nullptr;
+    doc["include_articular"] = o.include_articular;
+    doc["articular_contact_count"] = articular_contacts ? nlohmann::json(*articular_contacts) : nlohmann::json(nullptr);
     doc["penetration_depth_mm"] = r.penetration.depth_mm;
     if (r.penetrating) {
       doc["penetration_point"] = {r.penetration.point.x(), r.penetration.point.y(), r.penetration.point.z()};
@@ -161,6 +205,9 @@ void run(const ImpingeOptions& o) {
   std::cout << fmt::format("min signed distance    {:.6g} mm\n", r.min_signed_distance_mm);
   if (r.penetrating) std::cout << fmt::format("penetration depth      {:.6g} mm\n", r.penetration.depth_mm);
   std::cout << fmt::format("contacts               {}\n", r.contact_count);
+  if (articular_contacts)
+    std::cout << fmt::format("articular contacts     {} ({})\n", *articular_contacts,
+                             o.include_articular ? "counted above" : "head on socket, not counted as impingement");
   std::cout << fmt::format("query time             {:.3f} ms (hierarchies built in {:.1f} ms)\n", query_ms, build_ms);
 }
 
@@ -180,6 +227,10 @@ void register_impinge(CLI::App& root) {
   cmd->add_option("--flexion", opts->flexion, "flexion, degrees (with --landmarks)")->needs(lm);
   cmd->add_option("--abduction", opts->abduction, "abduction, degrees (with --landmarks)")->needs(lm);
   cmd->add_option("--rotation", opts->rotation, "internal rotation, degrees (with --landmarks)")->needs(lm);
+  cmd->add_flag("--include-articular", opts->include_articular,
+                "with --landmarks: count contacts of the femoral head with the socket's articular surface as "
+                "impingement too (default: they are the joint, counted apart)")
+      ->needs(lm);
   cmd->add_option("--mode", opts->mode, "narrow phase: exact (default) or seed (the dissertation's Fig. 5-8)");
   cmd->add_option("--threshold", opts->threshold, "touching threshold in mm (default 0.1, §5.2)");
   cmd->add_option("--d0", opts->d0, "eq. 5-1 merging distance d0 in mm (default 10)");

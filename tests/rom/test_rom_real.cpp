@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <sstream>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -99,6 +101,48 @@ TEST(RomReal, BmfGivesPhysiologicalRangesOnceItsLeftRightAxisIsGiven) {
     if (m["name"] == "er90") lowest_er90 = m["rom_deg"];
   }
   EXPECT_LT(lowest_er90, physiological_ranges().at("er90").first);
+}
+
+TEST(ImpingeReal, HeadOnSocketContactsAreArticularAndNotImpingement) {
+  ORTHOSIM_REAL_CASE_OR_SKIP(dir, "bmf_vhf_r");
+  test::TempDir out;
+  auto impinge = [&](const std::string& extra) {
+    const auto r = test::run_cli(fmt::format("impinge --pelvis {0}/pelvis.stl --femur {0}/femur.stl --landmarks "
+                                             "{0}/landmarks.mrk.json --left-axis +y --flexion -25 --threshold 0.5 --json "
+                                             "--contacts {1}/contacts.csv {2}",
+                                             dir.string(), out.path().string(), extra));
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return r.exit_code == 0 ? json::parse(r.out) : json();
+  };
+  // 25° of extension: the head lies within 0.5 mm of its socket and nothing else is near.
+  const json apart = impinge("");
+  ASSERT_TRUE(apart.is_object());
+  EXPECT_TRUE(apart["articular_surfaces"].get<bool>());
+  EXPECT_FALSE(apart["impinging"].get<bool>());
+  EXPECT_EQ(apart["contact_count"].get<std::size_t>(), 0u);
+  const std::size_t articular = apart["articular_contact_count"].get<std::size_t>();
+  EXPECT_GT(articular, 50u);
+  const json counted = impinge("--include-articular");
+  ASSERT_TRUE(counted.is_object());
+  EXPECT_TRUE(counted["impinging"].get<bool>());
+  EXPECT_EQ(counted["contact_count"].get<std::size_t>(), articular);
+  // Every contact listed is flagged articular, on the socket or the inner half of its rim.
+  const std::string csv = test::slurp(out / "contacts.csv");
+  EXPECT_NE(csv.find(",articular,pelvis_part,femur_on_head\n"), std::string::npos);
+  std::istringstream lines(csv);
+  std::string line;
+  std::getline(lines, line);  // header
+  std::size_t rows = 0;
+  while (std::getline(lines, line)) {
+    std::vector<std::string> cols;
+    std::istringstream fields(line);
+    for (std::string f; std::getline(fields, f, ',');) cols.push_back(f);
+    ASSERT_EQ(cols.size(), 12u) << line;
+    EXPECT_EQ(cols[9], "1") << line;
+    EXPECT_NE(cols[10], "outside") << line;
+    ++rows;
+  }
+  EXPECT_EQ(rows, articular);
 }
 
 TEST(RomReal, TheCoarseOpenOpenSimPelvisIsRefusedNamingTheCause) {

@@ -429,8 +429,8 @@ Section rom_section(OutputSet& outputs, ReportContext& context) {
                             fmt::format("{} hip at the first impingement of {} ({} deg): pelvis, femur and the contact points",
                                         run_label(run), rom::movement_title(chosen->value("name", "")),
                                         format_number(number(*chosen, "rom_deg"))),
-                            {{"pelvis", &*pelvis, Eigen::Isometry3d::Identity(), {0.86f, 0.80f, 0.70f, 1.0f}},
-                             {"femur", &*femur, pelvis_from_femur, {0.55f, 0.72f, 0.92f, 1.0f}}},
+                            {{"pelvis", &*pelvis, Eigen::Isometry3d::Identity(), {0.86f, 0.80f, 0.70f, 1.0f}, {}},
+                             {"femur", &*femur, pelvis_from_femur, {0.55f, 0.72f, 0.92f, 1.0f}, {}}},
                             {{"contacts", contacts, {0.9f, 0.1f, 0.1f, 1.0f}, 5.0f}},
                             ViewerFocus{frames->pelvis_from_pelvic_frame.translation(), 90.0});
     }

@@ -478,16 +478,17 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
   if (field && (options.limits.clock_range_deg || options.limits.max_depth_mm < 30)) cap_field(*field, limits);
   std::optional<SphericityGoal> goal;
   if (alpha_target) {
-    report_progress(options, fmt::format("resect: sphericity goal alpha {:.1f}°", *alpha_target));
-    goal = make_sphericity_goal(*alpha_before, *alpha_target, options.limits.clock_range_deg);
+    const double alpha_deg = alpha_target.value_or(0.0);
+    report_progress(options, fmt::format("resect: sphericity goal alpha {:.1f}°", alpha_deg));
+    goal = make_sphericity_goal(*alpha_before, alpha_deg, options.limits.clock_range_deg);
     SphericityOutcome so;
-    so.target_deg = *alpha_target;
+    so.target_deg = alpha_deg;
     so.clock_ranges_deg = goal->clock_ranges_deg;
     so.before_max_deg = alpha_before->max_alpha_deg();
     plan.sphericity = so;
     if (goal->clock_ranges_deg.empty()) {
       plan.messages.push_back(fmt::format("alpha: every clock position is at or below {:.1f}° already; no resection "
-                                          "needed for it", *alpha_target));
+                                          "needed for it", alpha_deg));
     } else {
       const double band = field ? field->band_mm : 3 * options.voxel_mm;
       const double voxel = field ? field->voxel_mm : options.voxel_mm;
