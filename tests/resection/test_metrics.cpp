@@ -12,6 +12,7 @@
 #include <map>
 #include <unistd.h>
 
+#include "phantom_cases.hpp"
 #include "orthosim/anatomy/alpha_angle.hpp"
 #include "orthosim/anatomy/frames.hpp"
 #include "orthosim/anatomy/head_neck.hpp"
@@ -27,18 +28,7 @@
 namespace orthosim::resection {
 namespace {
 
-constexpr std::size_t kMetricsFacets = 40000;  // as the other phantom resection tests
-
-const phantom::HipPhantom& metrics_phantom(phantom::HipVariant v) {
-  static std::map<int, phantom::HipPhantom> cache;
-  auto it = cache.find(static_cast<int>(v));
-  if (it == cache.end()) {
-    phantom::HipPhantomParameters p;
-    p.variant = v;
-    it = cache.emplace(static_cast<int>(v), phantom::make_hip_phantom(phantom::low_resolution(p, kMetricsFacets))).first;
-  }
-  return it->second;
-}
+const phantom::HipPhantom& metrics_phantom(phantom::HipVariant v) { return testing::resection_phantom(v); }
 
 struct MetricsSetup {
   anatomy::HipFrames frames;

@@ -21,33 +21,15 @@
 #include "orthosim/resection/sphericity.hpp"
 #include "orthosim/rom/hip_setup.hpp"
 #include "orthosim/rom/motion.hpp"
+#include "phantom_cases.hpp"
 #include "support/cli.hpp"
 #include "support/sanitizer.hpp"
 
 namespace orthosim::resection {
 namespace {
 
-constexpr std::size_t kGoalFacets = 40000;
-
-const phantom::HipPhantom& goal_phantom(phantom::HipVariant v) {
-  static std::map<int, phantom::HipPhantom> cache;
-  auto it = cache.find(static_cast<int>(v));
-  if (it == cache.end()) {
-    phantom::HipPhantomParameters p;
-    p.variant = v;
-    it = cache.emplace(static_cast<int>(v), phantom::make_hip_phantom(phantom::low_resolution(p, kGoalFacets))).first;
-  }
-  return it->second;
-}
-
-HipModel goal_hip(const phantom::HipPhantom& ph) {
-  HipModel hip;
-  hip.pelvis = &ph.pelvis;
-  hip.femur = &ph.femur;
-  hip.frames = anatomy::build_hip_frames(ph.landmarks, {}, &ph.pelvis, &ph.femur);
-  hip.source = "phantom";
-  return hip;
-}
+const phantom::HipPhantom& goal_phantom(phantom::HipVariant v) { return testing::resection_phantom(v); }
+HipModel goal_hip(const phantom::HipPhantom& ph) { return testing::resection_phantom_hip(ph); }
 
 /// `orthosim anatomy alpha`'s measurement: its own head fit on the mesh given.
 double fitted_max_alpha(const mesh::TriangleMesh& femur, const anatomy::HipFrames& frames) {

@@ -14,44 +14,15 @@
 #include "orthosim/resection/resection.hpp"
 #include "orthosim/rom/hip_setup.hpp"
 #include "orthosim/rom/motion.hpp"
+#include "phantom_cases.hpp"
 #include "support/sanitizer.hpp"
 
 namespace orthosim::resection {
 namespace {
 
-constexpr std::size_t kFacets = 40000;  // as the ROM acceptance tests: fast, same shapes
-
-const phantom::HipPhantom& phantom_of(phantom::HipVariant v) {
-  static std::map<int, phantom::HipPhantom> cache;
-  auto it = cache.find(static_cast<int>(v));
-  if (it == cache.end()) {
-    phantom::HipPhantomParameters p;
-    p.variant = v;
-    it = cache.emplace(static_cast<int>(v), phantom::make_hip_phantom(phantom::low_resolution(p, kFacets))).first;
-  }
-  return it->second;
-}
-
-double healthy_ir90_deg() {
-  static const double deg = [] {
-    const auto& h = phantom_of(phantom::HipVariant::kHealthy);
-    rom::RomOptions o;
-    const auto hip = rom::prepare_hip(h.pelvis, h.femur, h.landmarks, {}, o, "pelvis", "femur");
-    const auto r = rom::simulate_motion(hip->model, rom::builtin_motion("ir90"), o);
-    EXPECT_TRUE(r.search.impinged);
-    return r.search.rom_deg;
-  }();
-  return deg;
-}
-
-HipModel hip_of(const phantom::HipPhantom& ph) {
-  HipModel hip;
-  hip.pelvis = &ph.pelvis;
-  hip.femur = &ph.femur;
-  hip.frames = anatomy::build_hip_frames(ph.landmarks, {}, &ph.pelvis, &ph.femur);
-  hip.source = "phantom";
-  return hip;
-}
+const phantom::HipPhantom& phantom_of(phantom::HipVariant v) { return testing::resection_phantom(v); }
+double healthy_ir90_deg() { return testing::healthy_phantom_ir90_deg(); }
+HipModel hip_of(const phantom::HipPhantom& ph) { return testing::resection_phantom_hip(ph); }
 
 /// Clock distance in hours on the 12-hour dial.
 double clock_gap_h(double a, double b) {

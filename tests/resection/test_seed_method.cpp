@@ -8,6 +8,7 @@
 #include <cmath>
 #include <map>
 
+#include "phantom_cases.hpp"
 #include "fixtures.hpp"
 #include "orthosim/anatomy/frames.hpp"
 #include "orthosim/core/error.hpp"
@@ -172,32 +173,14 @@ TEST(SeedMethod, AnalyticCamReachesItsFlexionTarget) {
   EXPECT_LT(plan.regions.front().centroid_mm.y(), 0.0);
 }
 
-constexpr std::size_t kPhantomFacets = 40000;  // as the other phantom tests: fast, same shapes
-
-const phantom::HipPhantom& seed_phantom(phantom::HipVariant v) {
-  static std::map<int, phantom::HipPhantom> cache;
-  auto it = cache.find(static_cast<int>(v));
-  if (it == cache.end()) {
-    phantom::HipPhantomParameters p;
-    p.variant = v;
-    it = cache.emplace(static_cast<int>(v), phantom::make_hip_phantom(phantom::low_resolution(p, kPhantomFacets))).first;
-  }
-  return it->second;
-}
+const phantom::HipPhantom& seed_phantom(phantom::HipVariant v) { return testing::resection_phantom(v); }
 
 TEST(SeedMethod, CamPhantomReachesTheHealthyIr90) {
   ORTHOSIM_RELEASE_SUITE_ONLY("minutes under AddressSanitizer; SeedMethod.AnalyticCamReachesItsFlexionTarget runs the same code");
   // The target: the healthy phantom's ir90 (issue 22).
-  const auto& healthy = seed_phantom(phantom::HipVariant::kHealthy);
-  rom::RomOptions ro;
-  const auto hh = rom::prepare_hip(healthy.pelvis, healthy.femur, healthy.landmarks, {}, ro, "pelvis", "femur");
-  const double target = rom::simulate_motion(hh->model, rom::builtin_motion("ir90"), ro).search.rom_deg;
+  const double target = testing::healthy_phantom_ir90_deg();
   const auto& cam = seed_phantom(phantom::HipVariant::kCam);
-  HipModel hip;
-  hip.pelvis = &cam.pelvis;
-  hip.femur = &cam.femur;
-  hip.frames = anatomy::build_hip_frames(cam.landmarks, {}, &cam.pelvis, &cam.femur);
-  hip.source = "cam phantom";
+  const HipModel hip = testing::resection_phantom_hip(cam, "cam phantom");
   ResectionOptions o;
   o.method = Method::seed;
   o.closed_loop_all_six = true;
