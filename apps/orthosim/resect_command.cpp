@@ -4,6 +4,7 @@
 #include <cmath>
 #include <iostream>
 #include <limits>
+#include <memory>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -127,9 +128,30 @@ nlohmann::json box_json(const Eigen::AlignedBox3d& b) {
 nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 nlohmann::json opt_json(const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); }
 
-void run_resect(const ResectArgs& a) {
-  std::vector<resection::Target> targets;
-  for (const auto& t : a.targets) targets.push_back(resection::parse_target(t));
+/// Regions below half a cubic millimetre are slivers of the level set, not bone a surgeon would
+/// remove: they are counted in one line, not listed (their volume stays in the total).
+struct ListedRegions {
+  static constexpr double kSliverMm3 = 0.5;
+  std::vector<std::size_t> listed;  ///< indices into plan.regions, written as region_1.stl …
+  std::size_t sliver_count = 0;
+  double sliver_volume = 0;
+};
+
+ListedRegions list_regions(const resection::ResectionPlan& plan) {
+  ListedRegions out;
+  for (std::size_t i = 0; i < plan.regions.size(); ++i) {
+    if (plan.regions[i].volume_mm3 >= ListedRegions::kSliverMm3) {
+      out.listed.push_back(i);
+    } else {
+      ++out.sliver_count;
+      out.sliver_volume += plan.regions[i].volume_mm3;
+    }
+  }
+  return out;
+}
+
+/// The planner's options from the flags (InputError naming the flag for a bad value).
+resection::ResectionOptions resection_options(const ResectArgs& a, std::optional<RegistrationMargin>& registration) {
   resection::ResectionOptions o;
   o.method = resection::parse_method(a.method);
   o.margin_mm = a.margin;
@@ -154,7 +176,6 @@ void run_resect(const ResectArgs& a) {
     if (percent) o.limits.min_neck_section_fraction = v / 100.0;
     else o.limits.min_neck_section_mm2 = v;
   }
-  std::optional<RegistrationMargin> registration;
   if (!a.margin_from.empty()) {
     registration = registration_margin_from(a.margin_from);
     o.registration_margin_mm = registration->margin_mm;
@@ -171,19 +192,27 @@ void run_resect(const ResectArgs& a) {
   if (a.mode == "exact") o.rom.mode = collision::NarrowPhase::exact;
   else if (a.mode == "seed") o.rom.mode = collision::NarrowPhase::seed;
   else throw InputError("--mode", "unknown mode '" + a.mode + "' (expected exact or seed)");
+  return o;
+}
 
-  const rom::LoadedHip loaded = rom::load_hip({a.pelvis, a.femur, a.landmarks, parse_length_unit(a.units)});
-  for (const auto& n : loaded.notes) std::cerr << "orthosim: note: " << n << "\n";
-  const mesh::TriangleMesh& pelvis = loaded.pelvis;
-  const mesh::TriangleMesh& femur = loaded.femur;
-  const anatomy::Landmarks& landmarks = loaded.landmarks;
+/// The hip as the planner needs it, with the frames' warnings and notes on stderr.
+struct LoadedResectHip {
+  rom::LoadedHip loaded;
+  resection::HipModel hip;
+};
+
+std::unique_ptr<LoadedResectHip> load_resect_hip(const ResectArgs& a) {
+  auto h = std::make_unique<LoadedResectHip>();
+  h->loaded = rom::load_hip({a.pelvis, a.femur, a.landmarks, parse_length_unit(a.units)});
+  for (const auto& n : h->loaded.notes) std::cerr << "orthosim: note: " << n << "\n";
+  const mesh::TriangleMesh& pelvis = h->loaded.pelvis;
+  const mesh::TriangleMesh& femur = h->loaded.femur;
   rom::require_closed_bone(pelvis, a.pelvis);
   rom::require_closed_bone(femur, a.femur);
-  const anatomy::HipFrameOptions fo = hip_frame_options(a.frame);
-  resection::HipModel hip;
+  resection::HipModel& hip = h->hip;
   hip.pelvis = &pelvis;
   hip.femur = &femur;
-  hip.frames = anatomy::build_hip_frames(landmarks, fo, &pelvis, &femur);
+  hip.frames = anatomy::build_hip_frames(h->loaded.landmarks, hip_frame_options(a.frame), &pelvis, &femur);
   hip.source = a.pelvis + " + " + a.femur;
   const rom::ArticularSearch articular = rom::find_articular_surfaces(pelvis, femur, hip.frames, a.pelvis);
   hip.articular = articular.surfaces;
@@ -193,11 +222,18 @@ void run_resect(const ResectArgs& a) {
   }
   for (const auto& w : hip.frames.warnings) std::cerr << "orthosim: warning: " << w << "\n";
   for (const auto& n : hip.frames.notes) std::cerr << "orthosim: note: " << n << "\n";
+  return h;
+}
 
-  const auto t0 = std::chrono::steady_clock::now();
-  const resection::ResectionPlan plan = resection::plan_resection(hip, targets, o);
-  const double total_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-
+/// resection.json (schema orthosim.resection/1; keys in docs/resection.md).
+nlohmann::json resection_document(const ResectArgs& a, const resection::ResectionOptions& o,
+                                  const resection::HipModel& hip, const resection::ResectionPlan& plan,
+                                  const std::optional<RegistrationMargin>& registration, const ListedRegions& regions,
+                                  double total_ms) {
+  const auto& listed = regions.listed;
+  const std::size_t sliver_count = regions.sliver_count;
+  const double sliver_volume = regions.sliver_volume;
+  constexpr double kSliverMm3 = ListedRegions::kSliverMm3;
   nlohmann::json doc = make_output_document("orthosim.resection/1");
   doc["inputs"] = {{"pelvis", describe_input(a.pelvis)},
                    {"femur", describe_input(a.femur)},
@@ -259,20 +295,6 @@ void run_resect(const ResectArgs& a) {
                               {"pathologic_deg_seed_steps", s.pathologic_step_deg},
                               {"needs_resection", s.needs_resection}, {"poses", s.poses},
                               {"swept_to_deg", s.swept_to_deg}, {"needed_depth_mm", s.needed_depth_mm}});
-  // Regions below half a cubic millimetre are slivers of the level set, not bone a surgeon would
-  // remove: they are counted in one line, not listed (their volume stays in the total).
-  constexpr double kSliverMm3 = 0.5;
-  std::vector<std::size_t> listed;
-  std::size_t sliver_count = 0;
-  double sliver_volume = 0;
-  for (std::size_t i = 0; i < plan.regions.size(); ++i) {
-    if (plan.regions[i].volume_mm3 >= kSliverMm3) {
-      listed.push_back(i);
-    } else {
-      ++sliver_count;
-      sliver_volume += plan.regions[i].volume_mm3;
-    }
-  }
   doc["regions"] = nlohmann::json::array();
   for (std::size_t k = 0; k < listed.size(); ++k) {
     const std::size_t i = listed[k];
@@ -339,9 +361,14 @@ void run_resect(const ResectArgs& a) {
                       {"resection", plan.time_resection_ms}, {"carve", plan.time_carve_ms},
                       {"rom_after", plan.time_rom_after_ms}};
   doc["sweep_queries"] = {{"femur", plan.sweep_queries_femur}, {"pelvis", plan.sweep_queries_pelvis}};
+  return doc;
+}
 
-  const std::filesystem::path out(a.out);
-  ensure_output_directory(a.out);
+/// Every output file, each written atomically; the JSON last.
+void write_resection_outputs(const std::filesystem::path& out, const resection::ResectionPlan& plan,
+                             const ListedRegions& regions, const nlohmann::json& doc) {
+  const auto& listed = regions.listed;
+  ensure_output_directory(out.string());
   // An empty resection is still a valid answer: write an empty STL (0 facets) so that the output
   // set is always the same.
   auto write_stl = [](const std::filesystem::path& p, const mesh::TriangleMesh& m) {
@@ -363,37 +390,56 @@ void run_resect(const ResectArgs& a) {
   mesh::write_mesh(out / "femur_resected.stl", plan.femur_resected);
   if (plan.metrics) resection::write_depth_ply(out / "femur_resected_depth.ply", plan.femur_resected, plan.metrics->depth_mm);
   write_json_atomically(out / "resection.json", doc);
+}
 
-  if (!a.quiet) {
-    for (const auto& m : plan.messages) std::cout << m << "\n";
-    std::cout << fmt::format("{} method: {} region(s), {:.1f} mm³ in total\n", a.method, listed.size(),
-                             plan.total_volume_mm3);
-    for (std::size_t k = 0; k < listed.size(); ++k) {
-      const auto& r = plan.regions[listed[k]];
-      std::cout << fmt::format("  region {}: {:.1f} mm³, max depth {:.2f} mm, {} o'clock\n", k + 1, r.volume_mm3,
-                               r.max_depth_mm, r.clock);
-    }
-    if (sliver_count > 0) {
-      std::cout << fmt::format("  slivers: {} below {} mm³, {:.2f} mm³ together\n", sliver_count, kSliverMm3,
-                               sliver_volume);
-    }
-    std::cout << fmt::format("{:<12} {:>10} {:>10} {:>10}\n", "motion", "target", "before", "after");
-    for (const auto& row : plan.closed_loop)
-      std::cout << fmt::format("{:<12} {:>10} {:>10.2f} {:>10.2f}\n", row.motion,
-                               row.target_deg ? fmt::format("{:.2f}", *row.target_deg) : std::string("-"),
-                               row.before_deg, row.after_deg);
-    auto deg = [](const std::optional<double>& v) { return v ? fmt::format("{:.1f}°", *v) : std::string("n/a"); };
-    std::cout << fmt::format("alpha angle (max) {} → {}", deg(plan.alpha_before_deg), deg(plan.alpha_after_deg));
-    if (plan.alpha_region_clock_h)
-      std::cout << fmt::format("; at {} o'clock {} → {}", rom::clock_text(*plan.alpha_region_clock_h),
-                               deg(plan.alpha_region_before_deg), deg(plan.alpha_region_after_deg));
-    std::cout << "\n";
-    std::cout << fmt::format("neck area {:.1f} → {:.1f} mm²; {:.0f} ms\n", plan.neck_area_before_mm2,
-                             plan.neck_area_after_mm2, total_ms);
-    if (registration)
-      std::cout << fmt::format("registration margin {:.2f} mm ({}): {:.1f} mm³ of the resection\n", registration->margin_mm,
-                               registration->description, plan.registration_volume_mm3);
+void print_resection_summary(const ResectArgs& a, const resection::ResectionPlan& plan, const ListedRegions& regions,
+                             const std::optional<RegistrationMargin>& registration, double total_ms) {
+  const auto& listed = regions.listed;
+  const std::size_t sliver_count = regions.sliver_count;
+  const double sliver_volume = regions.sliver_volume;
+  constexpr double kSliverMm3 = ListedRegions::kSliverMm3;
+  for (const auto& m : plan.messages) std::cout << m << "\n";
+  std::cout << fmt::format("{} method: {} region(s), {:.1f} mm³ in total\n", a.method, listed.size(),
+                           plan.total_volume_mm3);
+  for (std::size_t k = 0; k < listed.size(); ++k) {
+    const auto& r = plan.regions[listed[k]];
+    std::cout << fmt::format("  region {}: {:.1f} mm³, max depth {:.2f} mm, {} o'clock\n", k + 1, r.volume_mm3,
+                             r.max_depth_mm, r.clock);
   }
+  if (sliver_count > 0) {
+    std::cout << fmt::format("  slivers: {} below {} mm³, {:.2f} mm³ together\n", sliver_count, kSliverMm3,
+                             sliver_volume);
+  }
+  std::cout << fmt::format("{:<12} {:>10} {:>10} {:>10}\n", "motion", "target", "before", "after");
+  for (const auto& row : plan.closed_loop)
+    std::cout << fmt::format("{:<12} {:>10} {:>10.2f} {:>10.2f}\n", row.motion,
+                             row.target_deg ? fmt::format("{:.2f}", *row.target_deg) : std::string("-"),
+                             row.before_deg, row.after_deg);
+  auto deg = [](const std::optional<double>& v) { return v ? fmt::format("{:.1f}°", *v) : std::string("n/a"); };
+  std::cout << fmt::format("alpha angle (max) {} → {}", deg(plan.alpha_before_deg), deg(plan.alpha_after_deg));
+  if (plan.alpha_region_clock_h)
+    std::cout << fmt::format("; at {} o'clock {} → {}", rom::clock_text(*plan.alpha_region_clock_h),
+                             deg(plan.alpha_region_before_deg), deg(plan.alpha_region_after_deg));
+  std::cout << "\n";
+  std::cout << fmt::format("neck area {:.1f} → {:.1f} mm²; {:.0f} ms\n", plan.neck_area_before_mm2,
+                           plan.neck_area_after_mm2, total_ms);
+  if (registration)
+    std::cout << fmt::format("registration margin {:.2f} mm ({}): {:.1f} mm³ of the resection\n", registration->margin_mm,
+                             registration->description, plan.registration_volume_mm3);
+}
+
+void run_resect(const ResectArgs& a) {
+  std::vector<resection::Target> targets;
+  for (const auto& t : a.targets) targets.push_back(resection::parse_target(t));
+  std::optional<RegistrationMargin> registration;
+  const resection::ResectionOptions o = resection_options(a, registration);
+  const auto h = load_resect_hip(a);
+  const auto t0 = std::chrono::steady_clock::now();
+  const resection::ResectionPlan plan = resection::plan_resection(h->hip, targets, o);
+  const double total_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  const ListedRegions regions = list_regions(plan);
+  write_resection_outputs(a.out, plan, regions, resection_document(a, o, h->hip, plan, registration, regions, total_ms));
+  if (!a.quiet) print_resection_summary(a, plan, regions, registration, total_ms);
   if (!plan.reached) {
     // Outputs are written: the plan is the best within the limits, but scripts must see that it
     // falls short (exit 3, documented in docs/resection.md).
