@@ -9,7 +9,9 @@
 #include <fmt/format.h>
 
 #include "command.hpp"
+#include "orthosim/anatomy/side.hpp"
 #include "orthosim/core/atomic_file.hpp"
+#include "orthosim/core/error.hpp"
 #include "orthosim/phantom/hip_phantom.hpp"
 
 namespace orthosim::cli {
@@ -38,7 +40,9 @@ struct PhantomHipOptions {
 
 void run(const PhantomHipOptions& o) {
   phantom::HipPhantomParameters p;
-  p.side = phantom::parse_hip_side(o.side);
+  // The phantom takes the full words only (no "l"/"r" as elsewhere), as it always has.
+  if (o.side != "left" && o.side != "right") throw InputError("--side", "side must be left or right, not '" + o.side + "'");
+  p.side = anatomy::parse_side(o.side);
   p.variant = phantom::parse_hip_variant(o.variant);
   p.alpha_deg = o.alpha;
   p.cam_clock_h = phantom::parse_clock(o.cam_clock, "--cam-clock");
@@ -63,7 +67,7 @@ void run(const PhantomHipOptions& o) {
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   phantom::write_hip_phantom(ph, o.out);
   std::cout << fmt::format("phantom hip ({} {}): pelvis {} facets, femur {} facets, generated in {:.0f} ms\n",
-                           phantom::to_string(p.side), phantom::to_string(p.variant),
+                           anatomy::to_string(p.side), phantom::to_string(p.variant),
                            ph.pelvis.triangle_count(), ph.femur.triangle_count(), ms);
   std::cout << fmt::format("  alpha angle (measured on femur.stl): max {:.1f} deg at {}; CE angle {:.1f} deg\n",
                            ph.truth.alpha_max_deg, phantom::format_clock(ph.truth.alpha_max_clock_h),

@@ -103,7 +103,7 @@ RegisterModel load_register_model(const std::string& spec, const FemurArgs& args
       }
     }
     const phantom::HipPhantom ph = phantom::make_hip_phantom(p, phantom::PhantomBones::kFemurOnly);
-    side = p.side == phantom::HipSide::kLeft ? anatomy::Side::left : anatomy::Side::right;
+    side = p.side;
     anatomy::FemoralFrameInput fi;
     fi.method = anatomy::FemoralFrameMethod::epicondyles;
     anatomy::Landmarks lm = ph.landmarks;

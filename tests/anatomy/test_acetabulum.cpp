@@ -519,7 +519,7 @@ struct PhantomCase {
   Acetabulum a;
 };
 
-const PhantomCase& phantom_case(phantom::HipVariant variant, phantom::HipSide side = phantom::HipSide::kLeft) {
+const PhantomCase& phantom_case(phantom::HipVariant variant, anatomy::Side side = anatomy::Side::left) {
   static std::map<std::pair<int, int>, PhantomCase> cache;
   const auto key = std::make_pair(static_cast<int>(variant), static_cast<int>(side));
   auto it = cache.find(key);
@@ -592,7 +592,7 @@ TEST(AcetabulumPhantom, PincerCoversMoreThanHealthy) {
 
 TEST(AcetabulumPhantom, RightHipIsTheMirrorOfTheLeft) {
   const Acetabulum& left = phantom_case(phantom::HipVariant::kHealthy).a;
-  const Acetabulum& right = phantom_case(phantom::HipVariant::kHealthy, phantom::HipSide::kRight).a;
+  const Acetabulum& right = phantom_case(phantom::HipVariant::kHealthy, anatomy::Side::right).a;
   const Vector3d flip(-1, 1, 1);
   EXPECT_LT((right.centre - left.centre.cwiseProduct(flip)).norm(), 1e-6);
   EXPECT_LT(angle_deg(right.opening_axis, left.opening_axis.cwiseProduct(flip)), 1e-6);

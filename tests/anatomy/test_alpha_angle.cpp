@@ -159,7 +159,7 @@ TEST(AlphaAngle, TheRightCamPhantomIsTheLeftOneMirrored) {
   // reversed); superior is mirrored with it, anterior (−y) is its own mirror image.
   phantom::HipPhantomParameters p;
   p.variant = phantom::HipVariant::kCam;
-  p.side = phantom::HipSide::kRight;
+  p.side = anatomy::Side::right;
   const phantom::HipPhantom right =
       phantom::make_hip_phantom(phantom::low_resolution(p, 12000), phantom::PhantomBones::kFemurOnly);
   const auto& left = phantom_of(phantom::HipVariant::kCam);

@@ -21,20 +21,20 @@
 namespace {
 using namespace orthosim;
 using Eigen::Vector3d;
-using phantom::HipSide;
+using anatomy::Side;
 using phantom::HipVariant;
 
 constexpr std::size_t kLow = 6000;
 constexpr std::size_t kMedium = 12000;
 
-phantom::HipPhantomParameters params(HipVariant v, HipSide s = HipSide::kLeft, std::size_t facets = kMedium) {
+phantom::HipPhantomParameters params(HipVariant v, Side s = Side::left, std::size_t facets = kMedium) {
   phantom::HipPhantomParameters p;
   p.variant = v;
   p.side = s;
   return phantom::low_resolution(p, facets);
 }
 
-const phantom::HipPhantom& cached(HipVariant v, HipSide s = HipSide::kLeft, std::size_t facets = kMedium) {
+const phantom::HipPhantom& cached(HipVariant v, Side s = Side::left, std::size_t facets = kMedium) {
   static std::map<std::tuple<int, int, std::size_t>, phantom::HipPhantom> cache;
   const auto key = std::make_tuple(static_cast<int>(v), static_cast<int>(s), facets);
   auto it = cache.find(key);
@@ -101,12 +101,12 @@ std::vector<Vector3d> region_vertices(const mesh::TriangleMesh& m, const std::ve
 TEST(HipPhantom, EveryVariantAndSideIsAClosedOutwardManifoldAtTwoResolutions) {
   ORTHOSIM_RELEASE_SUITE_ONLY("2 min; the other HipPhantom tests build every variant once");
   for (auto v : {HipVariant::kHealthy, HipVariant::kCam, HipVariant::kPincer, HipVariant::kMixed}) {
-    for (auto s : {HipSide::kLeft, HipSide::kRight}) {
+    for (auto s : {Side::left, Side::right}) {
       for (std::size_t facets : {kLow, kMedium}) {
         const auto& ph = cached(v, s, facets);
         for (const auto* m : {&ph.pelvis, &ph.femur}) {
           const mesh::MeshCheck c = mesh::check_mesh(*m);
-          SCOPED_TRACE(std::string(phantom::to_string(v)) + " " + phantom::to_string(s) + " " +
+          SCOPED_TRACE(std::string(phantom::to_string(v)) + " " + anatomy::to_string(s) + " " +
                        std::to_string(facets) + (m == &ph.pelvis ? " pelvis" : " femur"));
           EXPECT_TRUE(c.watertight());
           EXPECT_TRUE(c.manifold());
@@ -196,18 +196,18 @@ TEST(HipPhantom, MeasuredAlphaAngleIsTheRequestedOne) {
 TEST(HipPhantom, PincerCentreEdgeAngleIsTheRequestedOne) {
   EXPECT_NEAR(cached(HipVariant::kHealthy).truth.ce_angle_deg, 30.0, 2.0);
   EXPECT_NEAR(cached(HipVariant::kPincer).truth.ce_angle_deg, 40.0, 2.0);
-  auto p = params(HipVariant::kPincer, HipSide::kLeft, kLow);
+  auto p = params(HipVariant::kPincer, Side::left, kLow);
   p.ce_angle_deg = 45.0;
   const auto ph = phantom::make_hip_phantom(p);
   EXPECT_NEAR(phantom::measure_ce_angle(ph.pelvis, Vector3d::Zero(), Vector3d::UnitZ(), Vector3d::UnitX(), 27.0), 45.0, 2.0);
   // Right side: lateral is −x.
-  const auto& right = cached(HipVariant::kPincer, HipSide::kRight);
+  const auto& right = cached(HipVariant::kPincer, Side::right);
   EXPECT_NEAR(phantom::measure_ce_angle(right.pelvis, Vector3d::Zero(), Vector3d::UnitZ(), -Vector3d::UnitX(), 27.0), 40.0, 2.0);
 }
 
 TEST(HipPhantom, RightIsTheExactMirrorOfLeft) {
-  const auto& l = cached(HipVariant::kMixed, HipSide::kLeft);
-  const auto& r = cached(HipVariant::kMixed, HipSide::kRight);
+  const auto& l = cached(HipVariant::kMixed, Side::left);
+  const auto& r = cached(HipVariant::kMixed, Side::right);
   for (auto [a, b] : {std::pair{&l.pelvis, &r.pelvis}, std::pair{&l.femur, &r.femur}}) {
     ASSERT_EQ(a->vertex_count(), b->vertex_count());
     ASSERT_EQ(a->triangle_count(), b->triangle_count());
@@ -230,7 +230,7 @@ TEST(HipPhantom, RightIsTheExactMirrorOfLeft) {
 }
 
 TEST(HipPhantom, SameParametersSameMeshesForAnyThreadCount) {
-  const auto p = params(HipVariant::kCam, HipSide::kLeft, kLow);
+  const auto p = params(HipVariant::kCam, Side::left, kLow);
   phantom::HipPhantom one, two;
   {
     tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
@@ -249,7 +249,7 @@ TEST(HipPhantom, SameParametersSameMeshesForAnyThreadCount) {
 
 TEST(HipPhantom, TheFemurAloneIsTheSameFemurBitForBit) {
   // Registration studies build only the femur; it must be the femur of the whole phantom.
-  for (HipSide side : {HipSide::kLeft, HipSide::kRight}) {
+  for (Side side : {Side::left, Side::right}) {
     const auto& both = cached(HipVariant::kCam, side);
     const phantom::HipPhantom alone = phantom::make_hip_phantom(params(HipVariant::kCam, side), phantom::PhantomBones::kFemurOnly);
     EXPECT_EQ(alone.femur.vertices, both.femur.vertices);

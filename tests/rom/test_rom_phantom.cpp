@@ -22,7 +22,7 @@ std::map<std::string, MotionResult> six(const mesh::TriangleMesh& pelvis, const 
   return out;
 }
 
-const phantom::HipPhantom& phantom_of(phantom::HipVariant v, phantom::HipSide s) {
+const phantom::HipPhantom& phantom_of(phantom::HipVariant v, anatomy::Side s) {
   static std::map<std::pair<int, int>, phantom::HipPhantom> cache;
   const auto key = std::make_pair(static_cast<int>(v), static_cast<int>(s));
   auto it = cache.find(key);
@@ -37,7 +37,7 @@ const phantom::HipPhantom& phantom_of(phantom::HipVariant v, phantom::HipSide s)
 
 std::map<std::string, MotionResult>& healthy_left() {
   static auto r = [] {
-    const auto& h = phantom_of(phantom::HipVariant::kHealthy, phantom::HipSide::kLeft);
+    const auto& h = phantom_of(phantom::HipVariant::kHealthy, anatomy::Side::left);
     return six(h.pelvis, h.femur, h.landmarks);
   }();
   return r;
@@ -45,8 +45,8 @@ std::map<std::string, MotionResult>& healthy_left() {
 
 TEST(RomPhantom, CamReducesIr90AndFlexionNotAbductionOrEr90) {
   const auto& healthy = healthy_left();
-  const auto& camp = phantom_of(phantom::HipVariant::kCam, phantom::HipSide::kLeft);
-  const auto& hp = phantom_of(phantom::HipVariant::kHealthy, phantom::HipSide::kLeft);
+  const auto& camp = phantom_of(phantom::HipVariant::kCam, anatomy::Side::left);
+  const auto& hp = phantom_of(phantom::HipVariant::kHealthy, anatomy::Side::left);
   const auto cam = six(hp.pelvis, camp.femur, camp.landmarks);  // same pelvis
   for (const auto& n : six_movement_names()) {
     std::cout << n << ": healthy " << healthy.at(n).search.rom_deg << " (" << healthy.at(n).search.rom_deg_seed_steps
@@ -67,7 +67,7 @@ TEST(RomPhantom, CamReducesIr90AndFlexionNotAbductionOrEr90) {
 
 TEST(RomPhantom, RightHipIsTheMirroredLeftHip) {
   const auto& left = healthy_left();
-  const auto& r = phantom_of(phantom::HipVariant::kHealthy, phantom::HipSide::kRight);
+  const auto& r = phantom_of(phantom::HipVariant::kHealthy, anatomy::Side::right);
   const auto right = six(r.pelvis, r.femur, r.landmarks);
   for (const auto& n : six_movement_names()) {
     EXPECT_NEAR(right.at(n).search.rom_deg, left.at(n).search.rom_deg, 0.05) << n;
@@ -79,7 +79,7 @@ TEST(RomPhantom, RightHipIsTheMirroredLeftHip) {
 
 TEST(RomPhantom, RigidMotionOfTheWholeInputChangesNothing) {
   const auto& left = healthy_left();
-  const auto& h = phantom_of(phantom::HipVariant::kHealthy, phantom::HipSide::kLeft);
+  const auto& h = phantom_of(phantom::HipVariant::kHealthy, anatomy::Side::left);
   std::mt19937_64 rng(17);
   std::uniform_real_distribution<double> u(-1, 1);
   Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
@@ -97,7 +97,7 @@ TEST(RomPhantom, RigidMotionOfTheWholeInputChangesNothing) {
 }
 
 TEST(RomPhantom, RefinedIr90AgreesWithABruteForceSweep) {
-  const auto& h = phantom_of(phantom::HipVariant::kCam, phantom::HipSide::kLeft);
+  const auto& h = phantom_of(phantom::HipVariant::kCam, anatomy::Side::left);
   RomOptions o;
   const auto hip = prepare_hip(h.pelvis, h.femur, h.landmarks, {}, o, "pelvis", "femur");
   const Motion m = builtin_motion("ir90");

@@ -467,7 +467,6 @@ double measure_ce_angle(const mesh::TriangleMesh& pelvis, const Vector3d& hip_ce
   });
 }
 
-const char* to_string(HipSide side) { return side == HipSide::kLeft ? "left" : "right"; }
 const char* to_string(HipVariant v) {
   switch (v) {
     case HipVariant::kHealthy: return "healthy";
@@ -476,12 +475,6 @@ const char* to_string(HipVariant v) {
     case HipVariant::kMixed: return "mixed";
   }
   return "?";
-}
-
-HipSide parse_hip_side(const std::string& text, const std::string& source) {
-  if (text == "left") return HipSide::kLeft;
-  if (text == "right") return HipSide::kRight;
-  throw InputError(source, "side must be left or right, not '" + text + "'");
 }
 
 HipVariant parse_hip_variant(const std::string& text, const std::string& source) {
@@ -698,7 +691,7 @@ HipPhantom make_hip_phantom(const HipPhantomParameters& prm, PhantomBones bones)
   ph.femur_regions = label(ph.femur, femur);
   add_landmarks(ph);
 
-  if (prm.side == HipSide::kRight) {
+  if (prm.side == anatomy::Side::right) {
     // Exact mirror through the sagittal plane x = 0: positions negate x (exact in floating
     // point), winding reverses; the meshes' canonical order is kept so regions still line up.
     ph.pelvis = mirror_x(ph.pelvis);
@@ -724,7 +717,7 @@ HipPhantom make_hip_phantom(const HipPhantomParameters& prm, PhantomBones bones)
     truth.acetabular_axis = mirror(truth.acetabular_axis);
   }
   ph.landmarks.set_source("phantom landmarks");
-  const double mirror_sign = prm.side == HipSide::kRight ? -1.0 : 1.0;
+  const double mirror_sign = prm.side == anatomy::Side::right ? -1.0 : 1.0;
   if (with_pelvis) {
     ph.pelvis_field = [pelvis, mirror_sign](const Vector3d& p) {
       return pelvis.eval(Vector3d(mirror_sign * p.x(), p.y(), p.z()));
@@ -742,7 +735,7 @@ nlohmann::json vec(const Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 nlohmann::json describe_parameters(const HipPhantomParameters& p) {
   nlohmann::json j;
-  j["side"] = to_string(p.side);
+  j["side"] = anatomy::to_string(p.side);
   j["variant"] = to_string(p.variant);
   j["head_radius_mm"] = p.head_radius_mm;
   j["neck_shaft_angle_deg"] = p.neck_shaft_angle_deg;

@@ -26,17 +26,14 @@
 #include <nlohmann/json.hpp>
 
 #include "orthosim/anatomy/landmarks.hpp"
+#include "orthosim/anatomy/side.hpp"
 #include "orthosim/mesh/triangle_mesh.hpp"
 
 namespace orthosim::phantom {
 
-enum class HipSide { kLeft, kRight };
 enum class HipVariant { kHealthy, kCam, kPincer, kMixed };
 
-const char* to_string(HipSide side);
 const char* to_string(HipVariant variant);
-/// "left"/"right"; InputError(source, …) otherwise.
-HipSide parse_hip_side(const std::string& text, const std::string& source = "--side");
 /// "healthy"/"cam"/"pincer"/"mixed"; InputError(source, …) otherwise.
 HipVariant parse_hip_variant(const std::string& text, const std::string& source = "--variant");
 /// Clock text "1:30", "3", "10:45" → hours in [0, 12); InputError(source, …) otherwise.
@@ -45,7 +42,7 @@ double parse_clock(const std::string& text, const std::string& source);
 std::string format_clock(double hours);
 
 struct HipPhantomParameters {
-  HipSide side = HipSide::kLeft;
+  anatomy::Side side = anatomy::Side::left;  ///< right = the exact mirror of left
   HipVariant variant = HipVariant::kHealthy;
 
   // Femur.
