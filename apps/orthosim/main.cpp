@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <optional>
@@ -12,6 +13,7 @@
 
 #include "command.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/version.hpp"
 
 namespace orthosim::cli {
@@ -119,11 +121,10 @@ int main(int argc, char** argv) {
                                "Worker threads (default: every core, or $ORTHOSIM_THREADS)")
       ->trigger_on_parse();
   if (const char* env = std::getenv("ORTHOSIM_THREADS")) {
+    const auto n = orthosim::parse_integer(orthosim::skip_leading_space(env));
     try {
-      std::size_t used = 0;
-      const int n = std::stoi(env, &used);
-      if (env[used] != '\0') throw std::invalid_argument(env);
-      limit_threads(n);
+      if (!n || *n < 1 || *n > std::numeric_limits<int>::max()) throw std::invalid_argument(env);
+      limit_threads(static_cast<int>(*n));
     } catch (const std::exception&) {
       std::cerr << "orthosim: error: ORTHOSIM_THREADS='" << env << "' is not a positive whole number\n";
       return 2;

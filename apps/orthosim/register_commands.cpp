@@ -20,6 +20,7 @@
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/json_input.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/provenance.hpp"
 #include "orthosim/core/units.hpp"
 #include "orthosim/mesh/checks.hpp"
@@ -96,11 +97,9 @@ RegisterModel load_register_model(const std::string& spec, const FemurArgs& args
     phantom::HipPhantomParameters p;
     if (rest.size() > 5) {
       if (rest[5] != ':') throw InputError(spec, "expected builtin:femur or builtin:femur:FACETS");
-      try {
-        p = phantom::low_resolution(p, static_cast<std::size_t>(std::stoul(rest.substr(6))));
-      } catch (const std::logic_error&) {
-        throw InputError(spec, "facet count is not a number");
-      }
+      const auto facets = parse_integer(rest.substr(6));
+      if (!facets || *facets < 0) throw InputError(spec, "facet count is not a number");
+      p = phantom::low_resolution(p, static_cast<std::size_t>(*facets));
     }
     const phantom::HipPhantom ph = phantom::make_hip_phantom(p, phantom::PhantomBones::kFemurOnly);
     side = p.side;

@@ -8,6 +8,7 @@
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/json_input.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/transform.hpp"
 
 namespace orthosim::anatomy {
@@ -79,19 +80,12 @@ bool ends_with(const std::string& s, const std::string& suffix) {
 }
 
 double parse_number(const std::string& field, const std::string& source, std::size_t line) {
-  std::size_t used = 0;
-  double value = 0;
-  try {
-    value = std::stod(field, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
   // Allow surrounding spaces only.
-  while (used < field.size() && (field[used] == ' ' || field[used] == '\t' || field[used] == '\r')) ++used;
-  if (used != field.size() || field.find_first_not_of(" \t\r") == std::string::npos) {
-    throw InputError(source, fmt::format("line {}: '{}' is not a number", line, field));
-  }
-  return value;
+  std::string_view text = skip_leading_space(field);
+  while (!text.empty() && (text.back() == ' ' || text.back() == '\t' || text.back() == '\r')) text.remove_suffix(1);
+  const auto value = parse_double(text, NonFinite::accept_words);  // non-finite: refused by the caller
+  if (!value) throw InputError(source, fmt::format("line {}: '{}' is not a number", line, field));
+  return *value;
 }
 
 std::string trim(const std::string& s) {

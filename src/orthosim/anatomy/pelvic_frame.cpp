@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 
 namespace orthosim::anatomy {
 namespace {
@@ -95,14 +96,12 @@ Eigen::Vector3d parse_left_axis(const std::string& text, const std::string& sour
   std::string part;
   std::vector<double> v;
   while (std::getline(ss, part, ',')) {
-    try {
-      std::size_t used = 0;
-      v.push_back(std::stod(part, &used));
-      if (used != part.size()) v.clear();
-    } catch (const std::exception&) {
+    const auto value = parse_double(skip_leading_space(part), NonFinite::accept_words);
+    if (!value) {
       v.clear();
       break;
     }
+    v.push_back(*value);
   }
   if (v.size() == 3) {
     const Eigen::Vector3d d(v[0], v[1], v[2]);

@@ -10,6 +10,7 @@
 
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/transform.hpp"
 
 namespace orthosim::calibration {
@@ -103,9 +104,8 @@ std::vector<Eigen::Isometry3d> parse_pivot_poses_csv(const std::string& text, co
     const bool was_first = first;
     first = false;
     // A first line whose first field is not a number is a header of column names.
-    char* end = nullptr;
-    std::strtod(line.c_str() + start, &end);
-    if (was_first && end == line.c_str() + start) continue;
+    const std::string_view rest = std::string_view(line).substr(start);
+    if (was_first && !parse_double(rest.substr(0, rest.find_first_of(" \t\r,;")), NonFinite::accept)) continue;
     poses.push_back(parse_matrix4_csv_row(line, source + ": line " + std::to_string(number)));
   }
   if (poses.empty()) throw InputError(source, "no poses");

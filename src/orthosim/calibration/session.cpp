@@ -9,6 +9,7 @@
 #include "orthosim/calibration/probe_model.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/json_input.hpp"
 #include "orthosim/core/transform.hpp"
 
@@ -201,13 +202,13 @@ UsSession parse_us_session_csv(const std::string& text, const std::string& sourc
     std::string token;
     bool numeric = true;
     while (fields >> token) {
-      char* end = nullptr;
-      const double v = std::strtod(token.c_str(), &end);
-      if (end == token.c_str() || *end != '\0') {
+      // Non-finite values are refused below, by name.
+      const auto v = parse_double(token, NonFinite::accept);
+      if (!v) {
         numeric = false;
         break;
       }
-      values.push_back(v);
+      values.push_back(*v);
     }
     if (!numeric) {
       if (first) {  // a header of column names

@@ -14,6 +14,7 @@
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/json_input.hpp"
+#include "orthosim/core/parse_number.hpp"
 
 namespace orthosim {
 
@@ -162,15 +163,10 @@ bool split_numbers(const std::string& row, std::vector<double>& out) {
   std::string token;
   auto flush = [&]() -> bool {
     if (token.empty()) return true;
-    std::size_t used = 0;
-    double v = 0;
-    try {
-      v = std::stod(token, &used);
-    } catch (const std::exception&) {
-      return false;
-    }
-    if (used != token.size()) return false;
-    out.push_back(v);
+    // Non-finite entries are refused by isometry_from_matrix, by name.
+    const auto v = parse_double(token, NonFinite::accept_words);
+    if (!v) return false;
+    out.push_back(*v);
     token.clear();
     return true;
   };

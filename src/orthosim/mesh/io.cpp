@@ -14,6 +14,7 @@
 
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 
 namespace orthosim::mesh {
 namespace fs = std::filesystem;
@@ -68,34 +69,6 @@ void split(std::string_view line, std::vector<std::string_view>& tokens) {
     while (i < line.size() && !is_space(line[i])) ++i;
     if (i > start) tokens.push_back(line.substr(start, i - start));
   }
-}
-
-/// A real number in the whole of `token` ("+1.5", "-2e3", "nan", "inf" allowed: non-finite
-/// values are rejected later with a message about the coordinate, not the syntax).
-std::optional<double> parse_double(std::string_view token) {
-  if (!token.empty() && token.front() == '+') token.remove_prefix(1);
-  if (token.empty()) return std::nullopt;
-  double value = 0;
-  const auto [end, ec] = std::from_chars(token.data(), token.data() + token.size(), value);
-  if (ec == std::errc::result_out_of_range && end == token.data() + token.size()) {
-    // from_chars leaves `value` unset out of range: a negative exponent underflowed (≈ 0), any
-    // other overflowed (an infinite coordinate, rejected later as such).
-    const std::size_t e = token.find_first_of("eE");
-    const bool negative = token.front() == '-';
-    if (e != std::string_view::npos && e + 1 < token.size() && token[e + 1] == '-') return negative ? -0.0 : 0.0;
-    return negative ? -std::numeric_limits<double>::infinity() : std::numeric_limits<double>::infinity();
-  }
-  if (ec != std::errc() || end != token.data() + token.size()) return std::nullopt;
-  return value;
-}
-
-std::optional<long long> parse_integer(std::string_view token) {
-  if (!token.empty() && token.front() == '+') token.remove_prefix(1);
-  if (token.empty()) return std::nullopt;
-  long long value = 0;
-  const auto [end, ec] = std::from_chars(token.data(), token.data() + token.size(), value);
-  if (ec != std::errc() || end != token.data() + token.size()) return std::nullopt;
-  return value;
 }
 
 /// Iterates the lines of a text, counting them (1-based) for error messages.
@@ -233,9 +206,9 @@ TriangleMesh parse_stl_ascii(std::string_view text, const std::string& source, d
         if (key == "vertex") {
           std::optional<double> x, y, z;
           if (tok.size() == 4) {
-            x = parse_double(tok[1]);
-            y = parse_double(tok[2]);
-            z = parse_double(tok[3]);
+            x = parse_double(tok[1], NonFinite::accept);
+            y = parse_double(tok[2], NonFinite::accept);
+            z = parse_double(tok[3], NonFinite::accept);
           }
           if (!x || !y || !z) fail("malformed vertex line (expected 'vertex x y z')");
           if (corners == 3) fail("facet has more than 3 vertices");
@@ -324,7 +297,9 @@ TriangleMesh parse_obj(std::string_view text, const std::string& source, double 
       if (tok.size() < 4 || tok.size() > 8) {
         throw InputError(source, where + ": malformed vertex line (expected 'v x y z')");
       }
-      const auto x = parse_double(tok[1]), y = parse_double(tok[2]), z = parse_double(tok[3]);
+      // Non-finite coordinates are read, then refused by validate() naming the vertex.
+      const auto x = parse_double(tok[1], NonFinite::accept), y = parse_double(tok[2], NonFinite::accept),
+                 z = parse_double(tok[3], NonFinite::accept);
       if (!x || !y || !z) throw InputError(source, where + ": malformed vertex line (expected 'v x y z')");
       if (!std::isfinite(*x) || !std::isfinite(*y) || !std::isfinite(*z)) {
         const bool nan = std::isnan(*x) || std::isnan(*y) || std::isnan(*z);
@@ -653,7 +628,7 @@ class PlyReader {
           const PlyProperty& prop = el.properties[pi];
           if (!prop.is_list) {
             const std::string_view t = next_token(el, i);
-            const auto value = parse_double(t);
+            const auto value = parse_double(t, NonFinite::accept);
             if (!value) fail(where() + ": malformed number " + quote(t) + " in " + el.name);
             if (is_vertex) {
               for (int k = 0; k < 3; ++k) {
@@ -673,7 +648,7 @@ class PlyReader {
             if (ply_is_integer(prop.type)) {
               if (const auto integer = parse_integer(t)) value = static_cast<double>(*integer);
             } else {
-              value = parse_double(t);
+              value = parse_double(t, NonFinite::accept);
             }
             if (!value) fail(where() + ": malformed number " + quote(t) + " in " + el.name);
             if (indices) polygon_.push_back(face_index(*value, i));
@@ -839,7 +814,7 @@ TriangleMesh parse_vtp(std::string_view text, const std::string& source, double 
                                                      xml.line_at(tag_offset), name, quote(t)));
         out.push_back(*v);
       } else {
-        const auto v = parse_double(t);
+        const auto v = parse_double(t, NonFinite::accept);
         if (!v) throw InputError(source, fmt::format("line {}: DataArray '{}' has a malformed number {}",
                                                      xml.line_at(tag_offset), name, quote(t)));
         out.push_back(*v);

@@ -9,6 +9,7 @@
 #include "orthosim/anatomy/landmarks.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 
 namespace orthosim::registration {
 
@@ -91,13 +92,9 @@ Pattern parse_pattern_csv(const std::string& text, const std::string& source) {
       cells.push_back(b == std::string::npos ? "" : cell.substr(b, e - b + 1));
     }
     auto is_number = [](const std::string& s, double& v) {
-      try {
-        std::size_t used = 0;
-        v = std::stod(s, &used);
-        return used == s.size();
-      } catch (const std::exception&) {
-        return false;
-      }
+      const auto parsed = parse_double(s, NonFinite::accept_words);  // non-finite: refused below, by name
+      if (parsed) v = *parsed;
+      return parsed.has_value();
     };
     double x = 0, y = 0, z = 0;
     if (cells.size() < 4 || !is_number(cells[1], x) || !is_number(cells[2], y) || !is_number(cells[3], z)) {

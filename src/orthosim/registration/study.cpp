@@ -12,6 +12,7 @@
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/units.hpp"
 #include "orthosim/core/json_input.hpp"
+#include "orthosim/core/parse_number.hpp"
 
 namespace orthosim::registration {
 
@@ -84,17 +85,13 @@ std::vector<Region> parse_regions(const nlohmann::json& j, const std::string& so
 
 std::pair<double, double> parse_range(const std::string& text, const std::string& source) {
   const auto colon = text.find(':');
-  try {
-    if (colon == std::string::npos) throw std::invalid_argument("no colon");
-    std::size_t a_used = 0, b_used = 0;
-    const std::string a_text = text.substr(0, colon), b_text = text.substr(colon + 1);
-    const double a = std::stod(a_text, &a_used);
-    const double b = std::stod(b_text, &b_used);
-    if (a_used != a_text.size() || b_used != b_text.size() || !(a < b)) throw std::invalid_argument("order");
-    return {a, b};
-  } catch (const std::exception&) {
-    throw InputError(source, "expected lower:upper with lower < upper (mm), got '" + text + "'");
+  if (colon != std::string::npos) {
+    const std::string_view all(text);
+    const auto a = parse_double(skip_leading_space(all.substr(0, colon)), NonFinite::accept_words);
+    const auto b = parse_double(skip_leading_space(all.substr(colon + 1)), NonFinite::accept_words);
+    if (a && b && *a < *b) return {*a, *b};
   }
+  throw InputError(source, "expected lower:upper with lower < upper (mm), got '" + text + "'");
 }
 
 void apply_parameters(const nlohmann::json& j, SimulationParameters& p, const std::string& source) {

@@ -13,6 +13,7 @@
 #include "orthosim/anatomy/frames.hpp"
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/transform.hpp"
 #include "orthosim/mesh/io.hpp"
 #include "orthosim/report/json_tables.hpp"
@@ -271,12 +272,17 @@ std::vector<Eigen::Vector3d> read_contacts(const fs::path& csv, const std::strin
   std::ifstream in(csv);
   std::string line;
   std::getline(in, line);  // header
-  while (std::getline(in, line)) {
+  for (std::size_t number = 2; std::getline(in, line); ++number) {
     std::stringstream ls(line);
     std::string name, x, y, z;
     if (!std::getline(ls, name, ',') || name != movement) continue;
     if (std::getline(ls, x, ',') && std::getline(ls, y, ',') && std::getline(ls, z, ',')) {
-      points.emplace_back(std::stod(x), std::stod(y), std::stod(z));
+      const auto px = parse_double(x, NonFinite::accept_words), py = parse_double(y, NonFinite::accept_words),
+                 pz = parse_double(z, NonFinite::accept_words);
+      if (!px || !py || !pz) {
+        throw InputError(csv.string(), fmt::format("line {}: '{},{},{}' is not a contact point", number, x, y, z));
+      }
+      points.emplace_back(*px, *py, *pz);
     }
   }
   return points;

@@ -8,6 +8,7 @@
 #include <set>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/units.hpp"
 
 namespace orthosim::rom {
@@ -37,14 +38,8 @@ RegionLabels parse_region_labels_csv(const std::string& text, std::size_t triang
     if (comma == std::string::npos) throw InputError(source, fmt::format("line {}: expected triangle,region", line_no));
     const std::string index = line.substr(0, comma), name = line.substr(comma + 1);
     if (line_no == 1 && index == "triangle") continue;  // header
-    std::size_t used = 0;
-    long long t = -1;
-    try {
-      t = std::stoll(index, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != index.size() || t < 0) {
+    const long long t = parse_integer(skip_leading_space(index)).value_or(-1);
+    if (t < 0) {
       throw InputError(source, fmt::format("line {}: '{}' is not a triangle index", line_no, index));
     }
     if (static_cast<std::size_t>(t) >= triangle_count) {

@@ -8,6 +8,7 @@
 #include <tbb/parallel_for.h>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/json_input.hpp"
 #include "orthosim/core/transform.hpp"
 
@@ -64,13 +65,9 @@ std::vector<TrackedFrame> parse_tracking_csv(const std::string& text, const std:
       for (int p = 0; p < 7; ++p) {
         const std::size_t c = column[fmt::format("{}_{}", kBones[b], kParts[p])];
         if (c >= fields.size()) throw InputError(source, fmt::format("line {}: too few columns", number));
-        std::size_t used = 0;
-        try {
-          v[p] = std::stod(fields[c], &used);
-        } catch (const std::exception&) {
-          used = 0;
-        }
-        if (used == 0 || used != fields[c].size() || !std::isfinite(v[p])) {
+        const auto value = parse_double(skip_leading_space(fields[c]));
+        v[p] = value.value_or(0.0);
+        if (!value) {
           throw InputError(source, fmt::format("line {}: {}_{} '{}' is not a finite number", number,
                                                kBones[b], kParts[p], fields[c]));
         }

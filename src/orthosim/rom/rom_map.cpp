@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 
 namespace orthosim::rom {
 
@@ -39,13 +40,10 @@ MapAxis parse_axis(const std::string& text, const std::string& source) {
   }
   double* fields[3] = {&axis.lo_deg, &axis.hi_deg, &axis.step_deg};
   for (int i = 0; i < 3; ++i) {
-    try {
-      std::size_t used = 0;
-      *fields[i] = std::stod(parts[static_cast<std::size_t>(i + 1)], &used);
-      if (used != parts[static_cast<std::size_t>(i + 1)].size()) throw std::invalid_argument("x");
-    } catch (const std::exception&) {
-      throw InputError(source, "'" + parts[static_cast<std::size_t>(i + 1)] + "' is not a number");
-    }
+    const std::string& part = parts[static_cast<std::size_t>(i + 1)];
+    const auto value = parse_double(skip_leading_space(part), NonFinite::accept_words);
+    if (!value) throw InputError(source, "'" + part + "' is not a number");
+    *fields[i] = *value;
     if (!std::isfinite(*fields[i])) throw InputError(source, "non-finite value in '" + text + "'");
   }
   if (!(axis.step_deg > 0) || axis.hi_deg < axis.lo_deg) {
