@@ -110,7 +110,15 @@ void run_prepare(const PrepareOptions& o) {
   if (check.degenerate_faces > 0) {
     warnings.push_back(fmt::format("{}: {} zero-area faces kept (their edges are shared)", o.in, check.degenerate_faces));
   }
-  const mesh::RemeshReport remesh = mesh::remesh_max_edge(m, o.max_edge);
+  mesh::RemeshReport remesh;
+  try {
+    remesh = mesh::remesh_max_edge(m, o.max_edge);
+  } catch (const InputError& e) {
+    // The library names its parameter; the user gave --max-edge.
+    const std::string what = e.what(), prefix = std::string(mesh::kRemeshMaxEdgeParameter) + ": ";
+    if (what.rfind(prefix, 0) == 0) throw InputError("--max-edge", what.substr(prefix.size()));
+    throw;
+  }
   mesh::write_mesh(o.out, m);
   for (const auto& w : warnings) std::cerr << "orthosim: warning: " << w << "\n";
 

@@ -126,6 +126,17 @@ TEST(MeshCli, PrepareWeldsOrientsRemeshesAndWritesAValidSolid) {
   EXPECT_LE(edge_length_stats(read_mesh(dir / "octa.stl")).max, 4.0);
 }
 
+// remesh_max_edge names its parameter; the user gave --max-edge and reads that.
+TEST(MeshCli, PrepareNamesTheMaxEdgeFlagForEveryBadLimit) {
+  test::TempDir dir;
+  write_mesh(dir / "box.stl", make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d(100, 100, 100)));
+  const std::string prepare = "mesh prepare " + (dir / "box.stl").string() + " --out " + (dir / "out.stl").string();
+  expect_refused(dir, prepare + " --max-edge -1", "--max-edge", "must be a positive length in mm");
+  expect_refused(dir, prepare + " --max-edge inf", "--max-edge", "must be a positive length in mm, got inf");
+  expect_refused(dir, prepare + " --max-edge 0.0001", "--max-edge",
+                 "0.0001 mm would make about 4.8e+13 triangles (limit 5e+07); choose a larger limit");
+}
+
 TEST(MeshCli, PrepareRefusesAnInconsistentMeshAndWritesNothing) {
   test::TempDir dir;
   TriangleMesh m = make_icosphere(Eigen::Vector3d::Zero(), 10, 2);

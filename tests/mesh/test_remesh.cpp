@@ -3,11 +3,15 @@
 // T-junctions) and outward, and every new vertex on the original surface.
 #include <gtest/gtest.h>
 
+#include <limits>
+#include <string>
+
 #include "orthosim/core/error.hpp"
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/measures.hpp"
 #include "orthosim/mesh/primitives.hpp"
 #include "orthosim/mesh/remesh.hpp"
+#include "support/input_error.hpp"
 
 namespace orthosim::mesh {
 namespace {
@@ -80,6 +84,11 @@ TEST(Remesh, RejectsABadLimitAndAnAbsurdResult) {
   EXPECT_THROW(remesh_max_edge(m, -4.0), InputError);
   EXPECT_THROW(remesh_max_edge(m, 1e-4), InputError);  // ≈ 10^13 triangles
   EXPECT_EQ(m.triangle_count(), 12u);
+  // The library names its parameter, not a command-line flag (the CLI maps it to --max-edge).
+  for (const double limit : {-4.0, std::numeric_limits<double>::infinity(), 1e-4}) {
+    const std::string what = test::input_error_of([&] { remesh_max_edge(m, limit); });
+    EXPECT_EQ(what.rfind(std::string(kRemeshMaxEdgeParameter) + ": ", 0), 0u) << what;
+  }
   m.triangles.push_back({0, 0, 1});
   EXPECT_THROW(remesh_max_edge(m, 40.0), InputError);  // weld first
   m.triangles.back() = {0, 1, 8};

@@ -23,7 +23,7 @@ RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm) { return re
 
 RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm, const VertexZone& zone) {
   if (!(max_edge_mm > 0) || !std::isfinite(max_edge_mm)) {
-    throw InputError("--max-edge", fmt::format("must be a positive length in mm, got {}", max_edge_mm));
+    throw InputError(kRemeshMaxEdgeParameter, fmt::format("must be a positive length in mm, got {}", max_edge_mm));
   }
   RemeshReport report;
   report.triangles_before = mesh.triangles.size();
@@ -66,9 +66,9 @@ RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm, const Verte
     predicted += std::max(1.0, 2.0 * longest2 / limit2);
   }
   if (predicted > kMaxTriangles) {
-    throw InputError("--max-edge", fmt::format("{} mm would make about {:.3g} triangles (limit {:.3g}); "
-                                               "choose a larger limit",
-                                               max_edge_mm, predicted, kMaxTriangles));
+    throw InputError(kRemeshMaxEdgeParameter, fmt::format("{} mm would make about {:.3g} triangles (limit {:.3g}); "
+                                                  "choose a larger limit",
+                                                  max_edge_mm, predicted, kMaxTriangles));
   }
 
   while (true) {

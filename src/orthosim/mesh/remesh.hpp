@@ -25,9 +25,12 @@ struct RemeshReport {
 /// edge, so a triangle is always bisected through its longest edge first; every marked edge
 /// gets one midpoint shared by both its faces (no T-junctions), and each triangle is split into
 /// 2, 3 or 4 keeping its orientation. Needs a welded mesh to stay conforming (weld.hpp).
-/// InputError when max_edge_mm is not positive and finite, or when the result would exceed
-/// 50 million triangles.
+/// InputError(kRemeshMaxEdgeParameter, …) when max_edge_mm is not positive and finite, or when
+/// the result would exceed 50 million triangles.
 RemeshReport remesh_max_edge(TriangleMesh& mesh, double max_edge_mm);
+
+/// The source its InputErrors name: the parameter, for a caller to map to its own option.
+inline constexpr const char* kRemeshMaxEdgeParameter = "mesh::remesh_max_edge(max_edge_mm)";
 
 /// A vertex predicate selecting where to refine.
 using VertexZone = std::function<bool(const Eigen::Vector3d&)>;

@@ -179,8 +179,8 @@ SweptField compute_swept_field(const collision::Body& femur, const SweptPelvis& 
                                const Eigen::Vector3d& femur_centre, const SweptVolumeOptions& options) {
   (void)femur_centre;
   if (!(options.voxel_mm > 0) || !std::isfinite(options.voxel_mm))
-    throw InputError("--voxel", "must be a positive length in mm");
-  if (!(options.band_voxels >= 1.5)) throw InputError("band", "must be at least 1.5 voxels");
+    throw InputError("SweptVolumeOptions::voxel_mm", "must be a positive length in mm");
+  if (!(options.band_voxels >= 1.5)) throw InputError("SweptVolumeOptions::band_voxels", "must be at least 1.5 voxels");
   constexpr int B = SweptField::kBlock;
   constexpr int kSuper = 4;  // blocks per super-block edge
   const double v = options.voxel_mm;
