@@ -205,6 +205,50 @@ TEST(RomJoint, MapIsTheAnalyticRegionAndDeterministic) {
   EXPECT_THROW(parse_map_spec("flexion:0:10:0,abduction:0:1:1"), InputError);
 }
 
+TEST(RomJoint, SetAngleSetsTheNamedAngleAndLeavesTheOthers) {
+  const anatomy::JointAngles base{25.0, -7.0, 12.0};
+  struct Case {
+    const char* name;
+    double value;
+    anatomy::JointAngles expected;
+  };
+  for (const Case& c : {Case{"flexion", 40.0, {40.0, -7.0, 12.0}}, Case{"extension", 10.0, {-10.0, -7.0, 12.0}},
+                        Case{"abduction", 15.0, {25.0, 15.0, 12.0}}, Case{"adduction", 15.0, {25.0, -15.0, 12.0}},
+                        Case{"rotation", -30.0, {25.0, -7.0, -30.0}}, Case{"ir", 30.0, {25.0, -7.0, 30.0}},
+                        Case{"er", 30.0, {25.0, -7.0, -30.0}}}) {
+    SCOPED_TRACE(c.name);
+    anatomy::JointAngles angles = base;
+    set_angle(angles, c.name, c.value);
+    EXPECT_EQ(angles.flexion_deg, c.expected.flexion_deg);
+    EXPECT_EQ(angles.abduction_deg, c.expected.abduction_deg);
+    EXPECT_EQ(angles.rotation_deg, c.expected.rotation_deg);
+    set_angle(angles, c.name, c.value);  // setting twice is setting once
+    EXPECT_EQ(angles.flexion_deg, c.expected.flexion_deg);
+    EXPECT_EQ(angles.abduction_deg, c.expected.abduction_deg);
+    EXPECT_EQ(angles.rotation_deg, c.expected.rotation_deg);
+  }
+  anatomy::JointAngles angles = base;
+  EXPECT_THROW(set_angle(angles, "twist", 1.0), InputError);
+}
+
+// A map cell is the base pose with the two mapped angles set: with a base that already flexes,
+// the map must equal the one computed from explicit cell angles (not base + cell).
+TEST(RomJoint, MapCellsSetTheirAnglesOverTheBase) {
+  auto h = make_hip(left_landmarks());
+  RomOptions o;
+  const auto [a, b] = parse_map_spec("flexion:80:120:4,abduction:-10:10:2");
+  const RomMap over_zero = compute_rom_map(h->model, a, b, o);
+  const RomMap over_base = compute_rom_map(h->model, a, b, o, anatomy::JointAngles{60.0, 20.0, 0.0});
+  EXPECT_EQ(over_base.free, over_zero.free);
+  EXPECT_LT(over_zero.free_count(), over_zero.free.size());
+  EXPECT_GT(over_zero.free_count(), 0u);
+  for (const char* spec : {"flexion:0:10:1,extension:0:10:1", "abduction:0:1:1,adduction:0:1:1", "ir:0:1:1,er:0:1:1",
+                           "rotation:0:1:1,ir:0:1:1", "flexion:0:1:1,flexion:0:1:1"}) {
+    SCOPED_TRACE(spec);
+    EXPECT_THROW(parse_map_spec(spec), InputError);
+  }
+}
+
 TEST(RomJoint, PlaybackRecoversTheSimulatedAnglesEq53) {
   auto h = make_hip(left_landmarks());
   std::mt19937_64 rng(5);

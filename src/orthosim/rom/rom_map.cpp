@@ -24,6 +24,18 @@ bool known_angle(const std::string& n) {
          n == "rotation" || n == "ir" || n == "er";
 }
 
+// The joint angle a map-axis name moves, and its sign: extension, adduction and er are the
+// negatives of flexion, abduction and (internal) rotation.
+double& angle_slot(JointAngles& angles, const std::string& name) {
+  if (name == "flexion" || name == "extension") return angles.flexion_deg;
+  if (name == "abduction" || name == "adduction") return angles.abduction_deg;
+  if (name == "rotation" || name == "ir" || name == "er") return angles.rotation_deg;
+  throw InputError("--map", "unknown angle '" + name + "'");
+}
+double angle_sign(const std::string& name) {
+  return name == "extension" || name == "adduction" || name == "er" ? -1.0 : 1.0;
+}
+
 MapAxis parse_axis(const std::string& text, const std::string& source) {
   std::vector<std::string> parts;
   std::stringstream ss(text);
@@ -62,17 +74,16 @@ std::pair<MapAxis, MapAxis> parse_map_spec(const std::string& spec, const std::s
   if (comma == std::string::npos) throw InputError(source, "expected A:lo:hi:step,B:lo:hi:step");
   MapAxis a = parse_axis(spec.substr(0, comma), source);
   MapAxis b = parse_axis(spec.substr(comma + 1), source);
+  // Each cell sets both angles; two names of one joint angle would leave the first unused.
+  JointAngles probe;
+  if (&angle_slot(probe, a.angle) == &angle_slot(probe, b.angle)) {
+    throw InputError(source, "'" + a.angle + "' and '" + b.angle + "' move the same joint angle; map two different ones");
+  }
   return {a, b};
 }
 
 void set_angle(JointAngles& angles, const std::string& name, double v) {
-  if (name == "flexion") angles.flexion_deg += v;
-  else if (name == "extension") angles.flexion_deg -= v;
-  else if (name == "abduction") angles.abduction_deg += v;
-  else if (name == "adduction") angles.abduction_deg -= v;
-  else if (name == "rotation" || name == "ir") angles.rotation_deg += v;
-  else if (name == "er") angles.rotation_deg -= v;
-  else throw InputError("--map", "unknown angle '" + name + "'");
+  angle_slot(angles, name) = angle_sign(name) * v;
 }
 
 std::size_t RomMap::free_count() const {

@@ -19,10 +19,13 @@ struct MapAxis {
   std::vector<double> values() const;  ///< lo, lo+step, … ≤ hi (+1e-9)
 };
 
-/// Parses "A:lo:hi:step,B:lo:hi:step"; InputError(source) on a bad spec.
+/// Parses "A:lo:hi:step,B:lo:hi:step"; InputError(source) on a bad spec or when A and B name
+/// one joint angle (flexion and extension, say).
 std::pair<MapAxis, MapAxis> parse_map_spec(const std::string& spec, const std::string& source = "--map");
 
-/// Adds `value` of the named angle to `angles` (extension, adduction and er are the negatives).
+/// Sets the named angle of `angles` to `value`, leaving the other two (extension, adduction and er
+/// are the negatives of flexion, abduction and rotation: "extension" 10 sets flexion_deg = −10).
+/// InputError("--map", …) for an unknown name.
 void set_angle(JointAngles& angles, const std::string& name, double value);
 
 struct RomMap {
