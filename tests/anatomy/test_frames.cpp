@@ -7,26 +7,15 @@
 #include <random>
 
 #include "orthosim/core/error.hpp"
+#include "support/hip_landmarks.hpp"
 
 namespace orthosim::anatomy {
 namespace {
 
-// LPS patient coordinates (x left, y posterior, z superior), a left hip.
-Landmarks left_landmarks() {
-  Landmarks l;
-  l.set_source("hip.mrk.json");
-  l.add("ASIS_L", {120, -20, 40});
-  l.add("ASIS_R", {-120, -20, 40});
-  l.add("PT_L", {25, -25, -60});
-  l.add("PT_R", {-25, -25, -60});
-  l.add("HC", {85, 5, -20});
-  l.add("FHC", {85.5, 5, -20});
-  l.add("FE_MED", {60, 10, -440});
-  l.add("FE_LAT", {140, 10, -440});
-  return l;
-}
-
-Landmarks mirrored(const Landmarks& in) { return mirrored_x(in); }
+// LPS patient coordinates (x left, y posterior, z superior), a left hip;
+// FHC half a millimetre lateral of HC: a frame built on the wrong one shows.
+Landmarks left_landmarks() { return test::left_hip_landmarks({85.5, 5, -20}); }
+using test::mirrored;
 
 void expect_rotation(const Eigen::Matrix3d& r) {
   EXPECT_NEAR((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(), 0, 1e-12);

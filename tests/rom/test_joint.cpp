@@ -13,6 +13,7 @@
 #include "orthosim/rom/playback.hpp"
 #include "orthosim/rom/rom_map.hpp"
 #include "orthosim/rom/rom_output.hpp"
+#include "support/hip_landmarks.hpp"
 
 namespace orthosim::rom {
 namespace {
@@ -60,19 +61,8 @@ class AnalyticEvaluator final : public PoseEvaluator {
   }
 };
 
-Landmarks left_landmarks() {
-  Landmarks l;
-  l.set_source("hip.mrk.json");
-  l.add("ASIS_L", {120, -20, 40});
-  l.add("ASIS_R", {-120, -20, 40});
-  l.add("PT_L", {25, -25, -60});
-  l.add("PT_R", {-25, -25, -60});
-  l.add("HC", {85, 5, -20});
-  l.add("FHC", {85, 5, -20});
-  l.add("FE_MED", {60, 10, -440});
-  l.add("FE_LAT", {140, 10, -440});
-  return l;
-}
+using test::left_hip_landmarks;
+using test::mirrored;
 
 // The analytic hip: femur point P at femoral (0, 0, −L) (a "knee"); an obstacle of radius ρ at
 // the knee's position at flexion f0. Flexion contact: f0 − 2·asin((ρ + thr) / 2L).
@@ -103,10 +93,8 @@ std::unique_ptr<Hip> make_hip(const Landmarks& l, const Eigen::Isometry3d& world
   return h;
 }
 
-Landmarks mirrored(const Landmarks& in) { return anatomy::mirrored_x(in); }
-
 TEST(RomJoint, FlexionStopsAtTheAnalyticContact) {
-  auto h = make_hip(left_landmarks());
+  auto h = make_hip(left_hip_landmarks());
   RomOptions o;
   const MotionResult r = simulate_motion(h->model, builtin_motion("flexion"), o);
   ASSERT_TRUE(r.search.impinged);
@@ -127,7 +115,7 @@ TEST(RomJoint, FlexionStopsAtTheAnalyticContact) {
 }
 
 TEST(RomJoint, MotionsThatDoNotReachTheObstacleSayTheLimit) {
-  auto h = make_hip(left_landmarks());
+  auto h = make_hip(left_hip_landmarks());
   RomOptions o;
   o.search.limit_deg = 60;
   const MotionResult r = simulate_motion(h->model, builtin_motion("abduction"), o);
@@ -139,15 +127,15 @@ TEST(RomJoint, MotionsThatDoNotReachTheObstacleSayTheLimit) {
 }
 
 TEST(RomJoint, RightHipMirrorsTheLeftAndRigidMotionChangesNothing) {
-  auto left = make_hip(left_landmarks());
-  auto right = make_hip(mirrored(left_landmarks()));
+  auto left = make_hip(left_hip_landmarks());
+  auto right = make_hip(mirrored(left_hip_landmarks()));
   EXPECT_EQ(right->frames.side, Side::right);
   std::mt19937_64 rng(11);
   std::uniform_real_distribution<double> u(-1, 1);
   Eigen::Isometry3d world = Eigen::Isometry3d::Identity();
   world.linear() = Eigen::AngleAxisd(2.1, Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized()).toRotationMatrix();
   world.translation() = Eigen::Vector3d(300 * u(rng), 300 * u(rng), 300 * u(rng));
-  auto moved = make_hip(left_landmarks(), world);
+  auto moved = make_hip(left_hip_landmarks(), world);
   RomOptions o;
   const double l = simulate_motion(left->model, builtin_motion("flexion"), o).search.rom_deg;
   const double r = simulate_motion(right->model, builtin_motion("flexion"), o).search.rom_deg;
@@ -159,7 +147,7 @@ TEST(RomJoint, RightHipMirrorsTheLeftAndRigidMotionChangesNothing) {
 }
 
 TEST(RomJoint, NeutralContactIsAnInputErrorWithDepthAndLocation) {
-  auto h = make_hip(left_landmarks());
+  auto h = make_hip(left_hip_landmarks());
   h->evaluator.obstacles.push_back({h->frames.pelvis_from_femur({}) * h->evaluator.femur_points[0] +
                                         Eigen::Vector3d(0, 0, -9.5), 10});
   try {
@@ -171,12 +159,12 @@ TEST(RomJoint, NeutralContactIsAnInputErrorWithDepthAndLocation) {
               std::string::npos) << msg;
     EXPECT_NE(msg.find("o'clock"), std::string::npos) << msg;
   }
-  auto ok = make_hip(left_landmarks());
+  auto ok = make_hip(left_hip_landmarks());
   EXPECT_NO_THROW(check_neutral_pose(ok->model, {}, "x"));
 }
 
 TEST(RomJoint, MapIsTheAnalyticRegionAndDeterministic) {
-  auto h = make_hip(left_landmarks());
+  auto h = make_hip(left_hip_landmarks());
   RomOptions o;
   const auto [a, b] = parse_map_spec("flexion:80:120:2,abduction:-10:10:1");
   const RomMap map = compute_rom_map(h->model, a, b, o);
@@ -234,7 +222,7 @@ TEST(RomJoint, SetAngleSetsTheNamedAngleAndLeavesTheOthers) {
 // A map cell is the base pose with the two mapped angles set: with a base that already flexes,
 // the map must equal the one computed from explicit cell angles (not base + cell).
 TEST(RomJoint, MapCellsSetTheirAnglesOverTheBase) {
-  auto h = make_hip(left_landmarks());
+  auto h = make_hip(left_hip_landmarks());
   RomOptions o;
   const auto [a, b] = parse_map_spec("flexion:80:120:4,abduction:-10:10:2");
   const RomMap over_zero = compute_rom_map(h->model, a, b, o);
@@ -250,7 +238,7 @@ TEST(RomJoint, MapCellsSetTheirAnglesOverTheBase) {
 }
 
 TEST(RomJoint, PlaybackRecoversTheSimulatedAnglesEq53) {
-  auto h = make_hip(left_landmarks());
+  auto h = make_hip(left_hip_landmarks());
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> u(-1, 1);
   auto random_pose = [&]() {
