@@ -4,7 +4,10 @@
 // another exception, a crash, or a silently different reading.
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <cstdlib>
 #include <fstream>
+#include <new>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -15,8 +18,51 @@
 #include "support/cli.hpp"
 #include "support/input_error.hpp"
 
+// Allocation probe for HugeDeclaredCountsAllocateNothing: the global operator new of this test
+// binary, replaced to count bytes while a probe is open. AddressSanitizer brings its own operator
+// new, so the sanitizer suite leaves the measurement to the Release suite.
+#if !defined(__SANITIZE_ADDRESS__)
+#define ORTHOSIM_HOSTILE_SESSION_COUNTS_ALLOCATIONS 1
+namespace {
+std::atomic<bool> g_hostile_session_counting{false};
+std::atomic<std::size_t> g_hostile_session_bytes{0};
+std::atomic<std::size_t> g_hostile_session_largest{0};
+}  // namespace
+
+// The default operator new[] and the nothrow and sized forms call these. Not inlined: GCC would
+// otherwise see free() of what operator new returned and warn of a mismatch.
+__attribute__((noinline)) void* operator new(std::size_t size) {
+  if (g_hostile_session_counting.load(std::memory_order_relaxed)) {
+    g_hostile_session_bytes.fetch_add(size, std::memory_order_relaxed);
+    std::size_t largest = g_hostile_session_largest.load(std::memory_order_relaxed);
+    while (largest < size && !g_hostile_session_largest.compare_exchange_weak(largest, size)) {
+    }
+  }
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+__attribute__((noinline)) void operator delete(void* p) noexcept { std::free(p); }
+__attribute__((noinline)) void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#endif
+
 namespace orthosim::calibration {
 namespace {
+
+#if defined(ORTHOSIM_HOSTILE_SESSION_COUNTS_ALLOCATIONS)
+// Counts what operator new hands out (every thread) from construction to stop().
+class AllocationProbe {
+ public:
+  AllocationProbe() {
+    g_hostile_session_bytes = 0;
+    g_hostile_session_largest = 0;
+    g_hostile_session_counting = true;
+  }
+  ~AllocationProbe() { stop(); }
+  void stop() { g_hostile_session_counting = false; }
+  std::size_t bytes() const { return g_hostile_session_bytes; }
+  std::size_t largest() const { return g_hostile_session_largest; }
+};
+#endif
 
 using nlohmann::json;
 
@@ -132,8 +178,8 @@ TEST(HostileSession, NanAndHugeNumbers) {
 
 TEST(HostileSession, HugeDeclaredCountsAllocateNothing) {
   // A processing window of 10^12 samples is a count the reader accepts (it allocates nothing
-  // for it); the A-line is 24 samples, so echo detection rejects every frame and the
-  // calibration refuses the session, naming the file and the rejection reason.
+  // for it: measured below); the A-line is 24 samples, so echo detection rejects every frame and
+  // the calibration refuses the session, naming the file and the rejection reason.
   json doc = session_doc(0);
   doc["a_line"] = aline_block();
   doc["a_line"]["window_start"] = 1e12;
@@ -143,12 +189,26 @@ TEST(HostileSession, HugeDeclaredCountsAllocateNothing) {
     for (int k = 0; k < 24; ++k) samples.push_back(k == 10 ? 250 : 128);
     doc["frames"].push_back({{"camera_from_marker", json::parse(kPose)}, {"samples", samples}});
   }
-  const UsSession s = parse_us_session(doc.dump(), "huge.json");
-  try {
-    (void)calibrate_session(s);
-    ADD_FAILURE() << "calibrated a session without usable frames";
-  } catch (const InputError& e) {
-    expect_error(e.what(), "huge.json", "only 0 usable frames of 10 (rejected: 10 window_out_of_range)");
+  const std::string text = doc.dump();
+  {
+#if defined(ORTHOSIM_HOSTILE_SESSION_COUNTS_ALLOCATIONS)
+    AllocationProbe probe;
+#endif
+    const UsSession s = parse_us_session(text, "huge.json");
+    try {
+      (void)calibrate_session(s);
+      ADD_FAILURE() << "calibrated a session without usable frames";
+    } catch (const InputError& e) {
+      expect_error(e.what(), "huge.json", "only 0 usable frames of 10 (rejected: 10 window_out_of_range)");
+    }
+#if defined(ORTHOSIM_HOSTILE_SESSION_COUNTS_ALLOCATIONS)
+    probe.stop();
+    // Ten frames of 24 samples in a 2 kB document: kilobytes. A buffer for the declared window
+    // would be 10^12 samples (terabytes); even a 1 MiB block means a count was trusted.
+    EXPECT_GT(probe.bytes(), 0u) << "the probe saw no allocation at all: operator new is not the counted one";
+    EXPECT_LT(probe.largest(), std::size_t{1} << 20);
+    EXPECT_LT(probe.bytes(), std::size_t{16} << 20);
+#endif
   }
   doc["a_line"]["window_width"] = 1e13;
   expect_error(session_error(doc.dump()), "hostile.json", "a_line.window_width: must be a non-negative integer");
