@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 
 namespace orthosim::rom {
 
@@ -21,6 +22,18 @@ namespace {
 bool known_angle(const std::string& n) {
   return n == "flexion" || n == "extension" || n == "abduction" || n == "adduction" ||
          n == "rotation" || n == "ir" || n == "er";
+}
+
+// The joint angle a map-axis name moves, and its sign: extension, adduction and er are the
+// negatives of flexion, abduction and (internal) rotation.
+double& angle_slot(JointAngles& angles, const std::string& name) {
+  if (name == "flexion" || name == "extension") return angles.flexion_deg;
+  if (name == "abduction" || name == "adduction") return angles.abduction_deg;
+  if (name == "rotation" || name == "ir" || name == "er") return angles.rotation_deg;
+  throw InputError("--map", "unknown angle '" + name + "'");
+}
+double angle_sign(const std::string& name) {
+  return name == "extension" || name == "adduction" || name == "er" ? -1.0 : 1.0;
 }
 
 MapAxis parse_axis(const std::string& text, const std::string& source) {
@@ -39,13 +52,10 @@ MapAxis parse_axis(const std::string& text, const std::string& source) {
   }
   double* fields[3] = {&axis.lo_deg, &axis.hi_deg, &axis.step_deg};
   for (int i = 0; i < 3; ++i) {
-    try {
-      std::size_t used = 0;
-      *fields[i] = std::stod(parts[static_cast<std::size_t>(i + 1)], &used);
-      if (used != parts[static_cast<std::size_t>(i + 1)].size()) throw std::invalid_argument("x");
-    } catch (const std::exception&) {
-      throw InputError(source, "'" + parts[static_cast<std::size_t>(i + 1)] + "' is not a number");
-    }
+    const std::string& part = parts[static_cast<std::size_t>(i + 1)];
+    const auto value = parse_double(skip_leading_space(part), NonFinite::accept_words);
+    if (!value) throw InputError(source, "'" + part + "' is not a number");
+    *fields[i] = *value;
     if (!std::isfinite(*fields[i])) throw InputError(source, "non-finite value in '" + text + "'");
   }
   if (!(axis.step_deg > 0) || axis.hi_deg < axis.lo_deg) {
@@ -64,17 +74,16 @@ std::pair<MapAxis, MapAxis> parse_map_spec(const std::string& spec, const std::s
   if (comma == std::string::npos) throw InputError(source, "expected A:lo:hi:step,B:lo:hi:step");
   MapAxis a = parse_axis(spec.substr(0, comma), source);
   MapAxis b = parse_axis(spec.substr(comma + 1), source);
+  // Each cell sets both angles; two names of one joint angle would leave the first unused.
+  JointAngles probe;
+  if (&angle_slot(probe, a.angle) == &angle_slot(probe, b.angle)) {
+    throw InputError(source, "'" + a.angle + "' and '" + b.angle + "' move the same joint angle; map two different ones");
+  }
   return {a, b};
 }
 
 void set_angle(JointAngles& angles, const std::string& name, double v) {
-  if (name == "flexion") angles.flexion_deg += v;
-  else if (name == "extension") angles.flexion_deg -= v;
-  else if (name == "abduction") angles.abduction_deg += v;
-  else if (name == "adduction") angles.abduction_deg -= v;
-  else if (name == "rotation" || name == "ir") angles.rotation_deg += v;
-  else if (name == "er") angles.rotation_deg -= v;
-  else throw InputError("--map", "unknown angle '" + name + "'");
+  angle_slot(angles, name) = angle_sign(name) * v;
 }
 
 std::size_t RomMap::free_count() const {
