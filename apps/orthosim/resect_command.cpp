@@ -17,6 +17,7 @@
 #include "orthosim/core/atomic_file.hpp"
 #include "orthosim/core/error.hpp"
 #include "orthosim/core/json_input.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/core/provenance.hpp"
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/io.hpp"
@@ -163,14 +164,9 @@ resection::ResectionOptions resection_options(const ResectArgs& a, std::optional
   if (!a.min_neck_section.empty()) {
     const bool percent = a.min_neck_section.back() == '%';
     const std::string number = percent ? a.min_neck_section.substr(0, a.min_neck_section.size() - 1) : a.min_neck_section;
-    std::size_t used = 0;
-    double v = std::numeric_limits<double>::quiet_NaN();
-    try {
-      v = std::stod(number, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != number.size() || !std::isfinite(v) || v < 0 || (percent && v >= 100))
+    const auto value = parse_double(number);
+    const double v = value.value_or(-1.0);
+    if (!value || v < 0 || (percent && v >= 100))
       throw InputError("--min-neck-section", "expected mm² (e.g. 600) or a percentage of the pre-operative section "
                                              "(e.g. 80%), got '" + a.min_neck_section + "'");
     if (percent) o.limits.min_neck_section_fraction = v / 100.0;

@@ -16,6 +16,7 @@
 #include "orthosim/anatomy/alpha_angle.hpp"
 #include "orthosim/collision/collision.hpp"
 #include "orthosim/core/error.hpp"
+#include "orthosim/core/parse_number.hpp"
 #include "orthosim/mesh/checks.hpp"
 #include "orthosim/mesh/measures.hpp"
 #include "orthosim/resection/metrics.hpp"
@@ -42,15 +43,9 @@ Target parse_target(const std::string& text, const std::string& source) {
   Target t;
   t.motion = text.substr(0, colon);
   if (!t.sphericity()) (void)rom::builtin_motion(t.motion, source);  // validates the name
-  const std::string a = text.substr(colon + 1);
-  std::size_t used = 0;
-  try {
-    t.angle_deg = std::stod(a, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != a.size() || !std::isfinite(t.angle_deg))
-    throw InputError(source, "the angle of '" + text + "' is not a finite number of degrees");
+  const auto angle = parse_double(std::string_view(text).substr(colon + 1));
+  if (!angle) throw InputError(source, "the angle of '" + text + "' is not a finite number of degrees");
+  t.angle_deg = *angle;
   if (t.sphericity() && !(t.angle_deg >= 30 && t.angle_deg <= 90))
     throw InputError(source, fmt::format("alpha:{} — an alpha angle to restore must be 30–90°", t.angle_deg));
   return t;
@@ -59,18 +54,10 @@ Target parse_target(const std::string& text, const std::string& source) {
 std::pair<double, double> parse_clock_range(const std::string& text, const std::string& source) {
   auto clock = [&](const std::string& part) {
     const auto colon = part.find(':');
-    int h = -1, m = 0;
-    std::size_t used = 0;
-    try {
-      h = std::stoi(part.substr(0, colon), &used);
-      if (used != (colon == std::string::npos ? part.size() : colon)) h = -1;
-      if (colon != std::string::npos) {
-        m = std::stoi(part.substr(colon + 1), &used);
-        if (used != part.size() - colon - 1) h = -1;
-      }
-    } catch (const std::exception&) {
-      h = -1;
-    }
+    const std::string_view view(part);
+    const auto hours = parse_integer(view.substr(0, colon));
+    const auto minutes = colon == std::string::npos ? std::optional<long long>(0) : parse_integer(view.substr(colon + 1));
+    const long long h = hours && minutes ? *hours : -1, m = minutes.value_or(-1);
     if (h < 1 || h > 12 || m < 0 || m > 59)
       throw InputError(source, "expected a clock range FROM-TO such as 11:00-3:30, got '" + text + "'");
     return (h % 12) * 30.0 + m * 0.5;
