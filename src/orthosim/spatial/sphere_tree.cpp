@@ -127,21 +127,19 @@ class Builder {
   std::vector<Sphere> spheres_;
 };
 
-}  // namespace
-
-SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOptions& options) {
+void check_build_input(const mesh::TriangleMesh& mesh, const SphereTreeOptions& options) {
   if (mesh.triangles.empty()) throw InputError("sphere tree", "mesh has no triangles");
   if (!(options.d0_mm > 0)) throw InputError("sphere tree", "d0 must be positive, got " + std::to_string(options.d0_mm));
-  const std::size_t n = mesh.triangle_count();
   for (const auto& t : mesh.triangles)
     for (int k = 0; k < 3; ++k)
       if (t[k] < 0 || static_cast<std::size_t>(t[k]) >= mesh.vertex_count())
         throw InputError("sphere tree", "triangle references vertex " + std::to_string(t[k]) + " out of range");
+}
 
-  Builder b(options.max_children);
-  b.pool.reserve(n + n / 4);
-  // Leaves (level 0): the smallest sphere of each triangle and its radial interval. Independent
-  // per triangle, so computed in parallel; the result does not depend on the thread count.
+/// Leaves (level 0): the smallest sphere of each triangle and its radial interval. Independent
+/// per triangle, so computed in parallel; the result does not depend on the thread count.
+std::vector<WorkNode> make_leaves(const mesh::TriangleMesh& mesh, const std::optional<Eigen::Vector3d>& radial_centre) {
+  const std::size_t n = mesh.triangle_count();
   std::vector<WorkNode> leaves(n);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 2048), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t t = r.begin(); t < r.end(); ++t) {
@@ -151,8 +149,8 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
       WorkNode& leaf = leaves[t];
       leaf.sphere = geometry::smallest_enclosing_sphere(a, c1, c2);
       leaf.first = static_cast<std::uint32_t>(t);
-      if (options.radial_centre) {
-        const Eigen::Vector3d& o = *options.radial_centre;
+      if (radial_centre) {
+        const Eigen::Vector3d& o = *radial_centre;
         leaf.r_max = float_above(std::max({(a - o).norm(), (c1 - o).norm(), (c2 - o).norm()}));
         leaf.r_min = std::max(0.0f, float_below(std::sqrt(geometry::closest_point_on_triangle(o, a, c1, c2).squared_distance)));
       } else {
@@ -161,174 +159,191 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
       }
     }
   });
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-  Eigen::Vector3d hi = -lo;
+  // The first bad triangle in index order, whatever the thread count.
   for (std::size_t t = 0; t < n; ++t) {
     const Sphere& leaf = leaves[t].sphere;
-    // The first bad triangle in index order, whatever the thread count.
     if (!std::isfinite(leaf.radius) || !leaf.centre.allFinite())
       throw InputError("sphere tree", "triangle " + std::to_string(t) + " has a non-finite vertex");
-    lo = lo.cwiseMin(leaf.centre);
-    hi = hi.cwiseMax(leaf.centre);
+  }
+  return leaves;
+}
+
+/// The bounding box of the nodes' centres.
+void centre_box(const std::vector<WorkNode>& nodes, Eigen::Vector3d& lo, Eigen::Vector3d& hi) {
+  lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  hi = -lo;
+  for (const WorkNode& k : nodes) {
+    lo = lo.cwiseMin(k.sphere.centre);
+    hi = hi.cwiseMax(k.sphere.centre);
+  }
+}
+
+/// A level's nodes on a uniform grid of cells at least the gather distance d wide, so that a
+/// gather (eq. 5-1) looks at the 27 cells around its seed only. The level is counting-sorted by
+/// cell (x, then y, then z; level order within a cell) and its centres copied into that order,
+/// so that a gather scans contiguous memory (chasing WorkNodes dominated the build). Reused from
+/// level to level.
+class LevelGrid {
+ public:
+  /// Sorts `level` (centres in [base, hi]) into cells for the gather distance `d`.
+  void index(const std::vector<WorkNode>& level, const Eigen::Vector3d& base, const Eigen::Vector3d& hi, double d) {
+    // Cells of at least d (the gather's reach), with empty layers on every side, so that the 27
+    // neighbours of any occupied cell exist. A tiny d0 on a large mesh would ask for more cells
+    // than nodes: the cells then grow, which keeps every gather exact (it tests distances) and
+    // the grid no larger than the level.
+    const Eigen::Vector3d extent = hi - base;
+    cell_ = d;
+    auto cells_along = [&](int k) { return std::floor(extent[k] / cell_) + 5; };
+    const double budget = std::max(4.0 * static_cast<double>(level.size()), 4096.0);
+    while (cells_along(0) * cells_along(1) * cells_along(2) > budget) cell_ *= 2;
+    nx_ = static_cast<std::uint64_t>(cells_along(0));
+    ny_ = static_cast<std::uint64_t>(cells_along(1));
+    nz_ = static_cast<std::uint64_t>(cells_along(2));
+    origin_ = base - Eigen::Vector3d::Constant(2 * cell_);
+    const std::size_t m = level.size();
+    cell_of_.resize(m);
+    cell_start_.assign(nx_ * ny_ * nz_ + 1, 0);
+    for (std::size_t k = 0; k < m; ++k) {
+      const Eigen::Vector3d& c = level[k].sphere.centre;
+      cell_of_[k] = linear(coord(c, 0), coord(c, 1), coord(c, 2));
+      ++cell_start_[cell_of_[k] + 1];
+    }
+    for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
+    sorted_.resize(m);
+    position_of_.resize(m);
+    sorted_centres_.resize(m);
+    fill_.assign(cell_start_.begin(), cell_start_.end() - 1);
+    for (std::size_t k = 0; k < m; ++k) {
+      const std::uint32_t q = fill_[cell_of_[k]]++;
+      sorted_[q] = static_cast<std::uint32_t>(k);
+      position_of_[k] = q;
+      sorted_centres_[q] = level[k].sphere.centre;
+    }
   }
 
-  SphereTree tree;
-  tree.leaf_count_ = n;
-  tree.radial_centre_ = options.radial_centre;
-  tree.nodes_per_level_.push_back(n);
+  std::uint64_t coord(const Eigen::Vector3d& p, int k) const {
+    return static_cast<std::uint64_t>(std::floor((p[k] - origin_[k]) / cell_));
+  }
+  std::uint32_t linear(std::uint64_t x, std::uint64_t y, std::uint64_t z) const {
+    return static_cast<std::uint32_t>((x * ny_ + y) * nz_ + z);
+  }
+  /// First sorted position of a cell (one past the last of the previous cell).
+  std::uint32_t cell_start(std::uint32_t cell) const { return cell_start_[cell]; }
+  std::uint32_t sorted(std::uint32_t q) const { return sorted_[q]; }
+  std::uint32_t position_of(std::size_t k) const { return position_of_[k]; }
+  const Eigen::Vector3d& sorted_centre(std::uint32_t q) const { return sorted_centres_[q]; }
 
-  // The levels of one group of leaves, up to its root; `counts` receives the node count of each
-  // level above the leaves. `lo`/`hi` hold the box of the leaves' centres on entry.
-  auto build_levels = [&](std::vector<WorkNode> level, Eigen::Vector3d lo, Eigen::Vector3d hi,
-                          std::vector<std::size_t>& counts) {
-    const Eigen::Vector3d leaves_lo = lo;
-    // Levels by eq. 5-1: gather within d_i = d0·2^i of a seed, using a uniform grid of cell d_i
-    // so that a gather looks at the 27 cells around the seed only. The level is counting-sorted
-    // by cell (x, then y, then z; level order within a cell) and its centres copied into that
-    // order, so that a gather scans contiguous memory (chasing WorkNodes dominated the build).
-    std::vector<std::uint32_t> cell_of;      // linear cell index of each node of the level
-    std::vector<std::uint32_t> cell_start;   // first sorted position of each cell; size cells + 1
-    std::vector<std::uint32_t> sorted;       // level positions in cell order
-    std::vector<std::uint32_t> position_of;  // level position → sorted position
-    std::vector<Eigen::Vector3d> sorted_centres;
-    std::vector<char> merged;
-    std::vector<WorkNode> group;
-    for (int i = 0; level.size() > 1; ++i) {
-      const double d = options.d0_mm * std::ldexp(1.0, i);
-      const double d2 = d * d;
-      // Cells of at least d (the gather's reach), with empty layers on every side, so that the 27
-      // neighbours of any occupied cell exist. A tiny d0 on a large mesh would ask for more cells
-      // than nodes: the cells then grow, which keeps every gather exact (it tests distances) and
-      // the grid no larger than the level.
-      const Eigen::Vector3d base = lo.cwiseMin(leaves_lo);
-      const Eigen::Vector3d extent = hi - base;
-      double cell = d;
-      auto cells_along = [&](int k) { return std::floor(extent[k] / cell) + 5; };
-      const double budget = std::max(4.0 * static_cast<double>(level.size()), 4096.0);
-      while (cells_along(0) * cells_along(1) * cells_along(2) > budget) cell *= 2;
-      const auto nx = static_cast<std::uint64_t>(cells_along(0));
-      const auto ny = static_cast<std::uint64_t>(cells_along(1));
-      const auto nz = static_cast<std::uint64_t>(cells_along(2));
-      const Eigen::Vector3d origin = base - Eigen::Vector3d::Constant(2 * cell);
-      auto coord = [&](const Eigen::Vector3d& p, int k) {
-        return static_cast<std::uint64_t>(std::floor((p[k] - origin[k]) / cell));
-      };
-      auto linear = [&](std::uint64_t x, std::uint64_t y, std::uint64_t z) {
-        return static_cast<std::uint32_t>((x * ny + y) * nz + z);
-      };
-      const std::size_t m = level.size();
-      cell_of.resize(m);
-      cell_start.assign(nx * ny * nz + 1, 0);
-      for (std::size_t k = 0; k < m; ++k) {
-        const Eigen::Vector3d& c = level[k].sphere.centre;
-        cell_of[k] = linear(coord(c, 0), coord(c, 1), coord(c, 2));
-        ++cell_start[cell_of[k] + 1];
-      }
-      for (std::size_t c = 1; c < cell_start.size(); ++c) cell_start[c] += cell_start[c - 1];
-      sorted.resize(m);
-      position_of.resize(m);
-      sorted_centres.resize(m);
-      {
-        std::vector<std::uint32_t> fill(cell_start.begin(), cell_start.end() - 1);
-        for (std::size_t k = 0; k < m; ++k) {
-          const std::uint32_t q = fill[cell_of[k]]++;
-          sorted[q] = static_cast<std::uint32_t>(k);
-          position_of[k] = q;
-          sorted_centres[q] = level[k].sphere.centre;
-        }
-      }
-      merged.assign(m, 0);  // indexed by sorted position
-      std::vector<WorkNode> next;
-      for (std::uint32_t s = 0; s < m; ++s) {
-        if (merged[position_of[s]]) continue;
-        const Eigen::Vector3d& cs = sorted_centres[position_of[s]];
-        const std::uint64_t kx = coord(cs, 0), ky = coord(cs, 1), kz = coord(cs, 2);
-        group.clear();
-        for (std::uint64_t x = kx - 1; x <= kx + 1; ++x)
-          for (std::uint64_t y = ky - 1; y <= ky + 1; ++y) {
-            // The three z-cells of a (x, y) column are adjacent in the sorted order.
-            const std::uint32_t q_end = cell_start[linear(x, y, kz + 1) + 1];
-            for (std::uint32_t q = cell_start[linear(x, y, kz - 1)]; q < q_end; ++q) {
-              if (merged[q]) continue;
-              if ((sorted_centres[q] - cs).squaredNorm() <= d2) {
-                merged[q] = 1;
-                group.push_back(level[sorted[q]]);
-              }
-            }
+ private:
+  double cell_ = 0;
+  std::uint64_t nx_ = 0, ny_ = 0, nz_ = 0;
+  Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
+  std::vector<std::uint32_t> cell_of_;      // linear cell index of each node of the level
+  std::vector<std::uint32_t> cell_start_;   // first sorted position of each cell; size cells + 1
+  std::vector<std::uint32_t> sorted_;       // level positions in cell order
+  std::vector<std::uint32_t> position_of_;  // level position → sorted position
+  std::vector<Eigen::Vector3d> sorted_centres_;
+  std::vector<std::uint32_t> fill_;
+};
+
+/// One level up by eq. 5-1: in level order, each node not yet taken seeds a group of every
+/// untaken node whose centre is within d of its own (squared: d2), and the group's parent (or
+/// a lone node, unchanged) joins the next level.
+std::vector<WorkNode> gather_level(const std::vector<WorkNode>& level, const LevelGrid& grid, double d2,
+                                   std::uint8_t parent_level, Builder& b, std::vector<char>& merged,
+                                   std::vector<WorkNode>& group) {
+  const std::size_t m = level.size();
+  merged.assign(m, 0);  // indexed by sorted position
+  std::vector<WorkNode> next;
+  for (std::uint32_t s = 0; s < m; ++s) {
+    if (merged[grid.position_of(s)]) continue;
+    const Eigen::Vector3d& cs = grid.sorted_centre(grid.position_of(s));
+    const std::uint64_t kx = grid.coord(cs, 0), ky = grid.coord(cs, 1), kz = grid.coord(cs, 2);
+    group.clear();
+    for (std::uint64_t x = kx - 1; x <= kx + 1; ++x)
+      for (std::uint64_t y = ky - 1; y <= ky + 1; ++y) {
+        // The three z-cells of a (x, y) column are adjacent in the sorted order.
+        const std::uint32_t q_end = grid.cell_start(grid.linear(x, y, kz + 1) + 1);
+        for (std::uint32_t q = grid.cell_start(grid.linear(x, y, kz - 1)); q < q_end; ++q) {
+          if (merged[q]) continue;
+          if ((grid.sorted_centre(q) - cs).squaredNorm() <= d2) {
+            merged[q] = 1;
+            group.push_back(level[grid.sorted(q)]);
           }
-        // The seed is within 0 of itself, so it is always in its own group.
-        if (group.size() == 1) {
-          next.push_back(group.front());  // a lone node moves up unchanged
-        } else {
-          next.push_back(b.make_parent(group, false, static_cast<std::uint8_t>(std::min(i + 1, 127))));
         }
       }
-      counts.push_back(next.size());
-      level.swap(next);
-      // The next level's centres lie inside this level's box grown by the children's radii; the
-      // box only sizes the grid, so recompute it rather than bound it.
-      lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-      hi = -lo;
-      for (const WorkNode& k : level) {
-        lo = lo.cwiseMin(k.sphere.centre);
-        hi = hi.cwiseMax(k.sphere.centre);
-      }
-    }
-    return level.front();
-  };
-  auto centre_box = [](const std::vector<WorkNode>& nodes, Eigen::Vector3d& lo_out, Eigen::Vector3d& hi_out) {
-    lo_out = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-    hi_out = -lo_out;
-    for (const WorkNode& k : nodes) {
-      lo_out = lo_out.cwiseMin(k.sphere.centre);
-      hi_out = hi_out.cwiseMax(k.sphere.centre);
-    }
-  };
-
-  WorkNode root;
-  bool grouped = false;
-  if (!options.groups.empty()) {
-    if (options.groups.size() != n)
-      throw InputError("sphere tree", "groups has " + std::to_string(options.groups.size()) + " entries for " +
-                                          std::to_string(n) + " triangles");
-    std::vector<WorkNode> first, second;  // triangle order kept within each group
-    for (std::size_t t = 0; t < n; ++t) (options.groups[t] != 0 ? first : second).push_back(leaves[t]);
-    grouped = !first.empty() && !second.empty();
-    if (grouped) {
-      // Each group is built exactly as a mesh of its own triangles, and the root joins the two:
-      // no node below the root mixes the groups.
-      std::vector<std::size_t> counts_first, counts_second;
-      Eigen::Vector3d glo, ghi;
-      centre_box(first, glo, ghi);
-      const WorkNode root_first = build_levels(std::move(first), glo, ghi, counts_first);
-      centre_box(second, glo, ghi);
-      const WorkNode root_second = build_levels(std::move(second), glo, ghi, counts_second);
-      // Per level, both groups' nodes (a group whose root is made already counts its root).
-      const std::size_t levels = std::max(counts_first.size(), counts_second.size());
-      for (std::size_t i = 0; i < levels; ++i)
-        tree.nodes_per_level_.push_back((i < counts_first.size() ? counts_first[i] : 1) +
-                                        (i < counts_second.size() ? counts_second[i] : 1));
-      std::vector<WorkNode> pair{root_first, root_second};
-      const auto top = static_cast<std::uint8_t>(std::min<std::size_t>(levels + 1, 127));
-      root = b.make_parent(pair, false, top);
-      tree.nodes_per_level_.push_back(1);
+    // The seed is within 0 of itself, so it is always in its own group.
+    if (group.size() == 1) {
+      next.push_back(group.front());  // a lone node moves up unchanged
+    } else {
+      next.push_back(b.make_parent(group, false, parent_level));
     }
   }
-  if (!grouped) root = build_levels(std::move(leaves), lo, hi, tree.nodes_per_level_);
-  tree.intermediate_count_ = b.intermediate;
+  return next;
+}
 
-  // Layout: root at 0, every node's children contiguous and after their parent. The child
-  // lists in `pool` already hold every node but the root exactly once, each list contiguous, and
-  // a parent's own entry is appended after its children's list (a parent is made after its
-  // children). Placing the lists in reverse order of the pool (each list keeping its own order,
-  // which the depth-first descent visits) therefore gives such a layout in one pass over the
-  // pool instead of a pointer-chasing breadth-first walk (which took a fifth of the build).
-  const std::size_t total = b.pool.size() + 1;
-  const std::size_t last = b.pool.size();
+/// The levels of one group of leaves, up to its root (eq. 5-1: gather within d_i = d0·2^i);
+/// `counts` receives the node count of each level above the leaves.
+WorkNode build_levels(Builder& b, std::vector<WorkNode> level, double d0_mm, std::vector<std::size_t>& counts) {
+  Eigen::Vector3d lo, hi;
+  centre_box(level, lo, hi);
+  const Eigen::Vector3d leaves_lo = lo;
+  LevelGrid grid;
+  std::vector<char> merged;
+  std::vector<WorkNode> group;
+  for (int i = 0; level.size() > 1; ++i) {
+    const double d = d0_mm * std::ldexp(1.0, i);
+    grid.index(level, lo.cwiseMin(leaves_lo), hi, d);
+    std::vector<WorkNode> next =
+        gather_level(level, grid, d * d, static_cast<std::uint8_t>(std::min(i + 1, 127)), b, merged, group);
+    counts.push_back(next.size());
+    level.swap(next);
+    // The next level's centres lie inside this level's box grown by the children's radii; the
+    // box only sizes the grid, so recompute it rather than bound it.
+    centre_box(level, lo, hi);
+  }
+  return level.front();
+}
+
+/// Each group is built exactly as a mesh of its own triangles, and the root joins the two: no
+/// node below the root mixes the groups. `nodes_per_level` (holding the leaf count) receives
+/// both groups' nodes per level (a group whose root is made already counts its root) and the
+/// root. nullopt when one group is empty: the tree is then built ungrouped.
+std::optional<WorkNode> build_grouped(Builder& b, const std::vector<WorkNode>& leaves, std::span<const std::uint8_t> groups,
+                                      double d0_mm, std::vector<std::size_t>& nodes_per_level) {
+  if (groups.size() != leaves.size())
+    throw InputError("sphere tree", "groups has " + std::to_string(groups.size()) + " entries for " +
+                                        std::to_string(leaves.size()) + " triangles");
+  std::vector<WorkNode> first, second;  // triangle order kept within each group
+  for (std::size_t t = 0; t < leaves.size(); ++t) (groups[t] != 0 ? first : second).push_back(leaves[t]);
+  if (first.empty() || second.empty()) return std::nullopt;
+  std::vector<std::size_t> counts_first, counts_second;
+  const WorkNode root_first = build_levels(b, std::move(first), d0_mm, counts_first);
+  const WorkNode root_second = build_levels(b, std::move(second), d0_mm, counts_second);
+  const std::size_t levels = std::max(counts_first.size(), counts_second.size());
+  for (std::size_t i = 0; i < levels; ++i)
+    nodes_per_level.push_back((i < counts_first.size() ? counts_first[i] : 1) +
+                              (i < counts_second.size() ? counts_second[i] : 1));
+  std::vector<WorkNode> pair{root_first, root_second};
+  const auto top = static_cast<std::uint8_t>(std::min<std::size_t>(levels + 1, 127));
+  const WorkNode root = b.make_parent(pair, false, top);
+  nodes_per_level.push_back(1);
+  return root;
+}
+
+/// Layout: root at 0, every node's children contiguous and after their parent. The child lists
+/// in `pool` already hold every node but the root exactly once, each list contiguous, and a
+/// parent's own entry is appended after its children's list (a parent is made after its
+/// children). Placing the lists in reverse order of the pool (each list keeping its own order,
+/// which the depth-first descent visits) therefore gives such a layout in one pass over the
+/// pool instead of a pointer-chasing breadth-first walk (which took a fifth of the build).
+void lay_out(const std::vector<WorkNode>& pool, const WorkNode& root, std::vector<SphereNode>& nodes,
+             std::vector<std::uint8_t>& levels) {
+  const std::size_t total = pool.size() + 1;
+  const std::size_t last = pool.size();
   auto first_of = [&](const WorkNode& w) { return static_cast<std::uint32_t>(last - (w.first + w.child_count - 1)); };
   auto place = [&](const WorkNode& w, std::size_t index) {
-    SphereNode& out = tree.nodes_[index];
-    tree.levels_[index] = w.level;
+    SphereNode& out = nodes[index];
+    levels[index] = w.level;
     const Eigen::Vector3f cf = w.sphere.centre.cast<float>();
     const double err =
         (Eigen::Vector3d(stored_float(cf.x()), stored_float(cf.y()), stored_float(cf.z())) - w.sphere.centre).norm();
@@ -344,38 +359,59 @@ SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOpt
       out.count = w.child_count;
     }
   };
-  tree.nodes_.resize(total);
-  tree.levels_.resize(total);
+  nodes.resize(total);
+  levels.resize(total);
   auto place_children = [&](const WorkNode& w) {
     const std::uint32_t first = first_of(w);
-    for (std::uint32_t k = 0; k < w.child_count; ++k) place(b.pool[w.first + k], first + k);
+    for (std::uint32_t k = 0; k < w.child_count; ++k) place(pool[w.first + k], first + k);
   };
   place(root, 0);
   if (root.child_count > 0) place_children(root);
-  for (const WorkNode& w : b.pool)
+  for (const WorkNode& w : pool)
     if (w.child_count > 0) place_children(w);
-  // Depth: parents come before their children, so one forward pass suffices.
-  std::vector<std::uint8_t> depth_of(total, 1);
-  tree.depth_ = 1;
-  for (std::size_t q = 0; q < total; ++q) {
-    const SphereNode& nd = tree.nodes_[q];
+}
+
+/// The number of levels of the laid-out tree: parents come before their children, so one
+/// forward pass suffices.
+std::size_t tree_depth(const std::vector<SphereNode>& nodes) {
+  std::vector<std::uint8_t> depth_of(nodes.size(), 1);
+  std::size_t depth = 1;
+  for (std::size_t q = 0; q < nodes.size(); ++q) {
+    const SphereNode& nd = nodes[q];
     if (nd.is_leaf()) continue;
     const auto child_depth = static_cast<std::uint8_t>(std::min(depth_of[q] + 1, 255));
     for (std::uint32_t c = nd.first; c < nd.first + nd.count; ++c) depth_of[c] = child_depth;
-    tree.depth_ = std::max<std::size_t>(tree.depth_, child_depth);
+    depth = std::max<std::size_t>(depth, child_depth);
   }
+  return depth;
+}
+
+}  // namespace
+
+SphereTree SphereTree::build(const mesh::TriangleMesh& mesh, const SphereTreeOptions& options) {
+  check_build_input(mesh, options);
+  const std::size_t n = mesh.triangle_count();
+  Builder b(options.max_children);
+  b.pool.reserve(n + n / 4);
+  std::vector<WorkNode> leaves = make_leaves(mesh, options.radial_centre);
+
+  SphereTree tree;
+  tree.leaf_count_ = n;
+  tree.radial_centre_ = options.radial_centre;
+  tree.nodes_per_level_.push_back(n);
+  std::optional<WorkNode> root;
+  if (!options.groups.empty()) root = build_grouped(b, leaves, options.groups, options.d0_mm, tree.nodes_per_level_);
+  if (!root) root = build_levels(b, std::move(leaves), options.d0_mm, tree.nodes_per_level_);
+  tree.intermediate_count_ = b.intermediate;
+
+  lay_out(b.pool, *root, tree.nodes_, tree.levels_);
+  tree.depth_ = tree_depth(tree.nodes_);
   tree.nodes_.shrink_to_fit();
   tree.levels_.shrink_to_fit();
   compute_coins(tree, mesh);
   return tree;
 }
 
-// Slabs of the nodes (NodeCoin). Normals: summed area normals, bottom-up (children come after
-// their parents, so a reverse pass sees children first; float sums: only the direction is
-// used, and the thickness is then exact for whatever direction is stored). Thickness: the
-// exact largest |n·(x − centre)| over the corners of the subtree's triangles, for the stored
-// (fixed-point) n and the stored (float) centre: each leaf's corners are loaded once and
-// offered to the leaf and every ancestor (depth ≈ 8).
 void SphereTree::compute_coins(SphereTree& tree, const mesh::TriangleMesh& mesh) {
   const std::size_t total = tree.nodes_.size();
   std::vector<Eigen::Vector3f> area_normal(total);
