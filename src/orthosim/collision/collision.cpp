@@ -448,211 +448,264 @@ Penetration flood_penetration(const Body& pelvis, const Body& femur, const Eigen
   return best;
 }
 
-/// collide(), compiled twice: kExcluding = false is the query of unflagged bodies, with not an
-/// instruction more in its descent; kExcluding = true descends the grouped hierarchies and
-/// prunes pairs of entirely articular subtrees.
+/// A pelvis vertex's reading against one femur triangle (seed mode, Fig. 5-8), kept until the
+/// descent ends: the vertex's verdict comes from its closest femur triangle.
+struct SeedRecord {
+  std::int32_t vertex, pelvis_triangle, femur_triangle;
+  double distance;
+  bool behind, face;
+  Eigen::Vector3d on_femur;
+};
+
+/// One collide() query, compiled twice: kExcluding = false is the query of unflagged bodies, with
+/// not an instruction more in its descent; kExcluding = true descends the grouped hierarchies and
+/// prunes pairs of entirely articular subtrees. Stages: descend() (broad phase, Fig. 5-6) calls
+/// narrow() per leaf pair; seed mode then decides per vertex (seed_verdicts()); finish() adds the
+/// penetration depth and the distance when asked.
 template <bool kExcluding>
-CollisionResult collide_impl(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pelvis_from_femur,
-                             const CollisionRequest& request, const ArticularMask& art) {
-  CollisionResult result;
-  result.min_signed_distance_mm = kInf;
-  const double thr = request.touching_threshold_mm;
-  const Pose pose{pelvis_from_femur.linear(), pelvis_from_femur.translation()};
-  const spatial::SphereTree& ptree = kExcluding ? pelvis.articular_tree() : pelvis.tree();
-  const spatial::SphereTree& ftree = kExcluding ? femur.articular_tree() : femur.tree();
-  const auto& pn = ptree.nodes();
-  const auto& fn = ftree.nodes();
-  const double slack = radial_slack(pelvis, femur, pelvis_from_femur, request.use_radial_pruning);
-  PairTest test{pn, fn, pose, slack, result.stats};
-  const bool exact = request.mode == NarrowPhase::exact;
-  // Seed mode keeps the dissertation's sphere-only broad phase: its per-vertex verdicts come
-  // from the leaf pairs the spheres let through, so pruning more would change its answers.
-  // Exact mode only loses pairs farther apart than the threshold, which its narrow phase
-  // rejects anyway (separated_by_a_plane): the same contacts, fewer pairs.
-  const bool slabs = exact && request.use_slab_pruning;
-  const bool need_crossings = exact && (request.want_penetration_depth || request.want_distance);
-  std::vector<CrossingPair> crossings;
-  struct SeedRecord {
-    std::int32_t vertex, pelvis_triangle, femur_triangle;
-    double distance;
-    bool behind, face;
-    Eigen::Vector3d on_femur;
-  };
-  std::vector<SeedRecord> seed_records;
-  const auto& pm = pelvis.mesh();
-  const auto& fm = femur.mesh();
+class CollideQuery {
+ public:
+  CollideQuery(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pelvis_from_femur,
+               const CollisionRequest& request, const ArticularMask& art)
+      : pelvis_(pelvis),
+        femur_(femur),
+        pelvis_from_femur_(pelvis_from_femur),
+        request_(request),
+        art_(art),
+        thr_(request.touching_threshold_mm),
+        pose_{pelvis_from_femur.linear(), pelvis_from_femur.translation()},
+        ptree_(kExcluding ? pelvis.articular_tree() : pelvis.tree()),
+        ftree_(kExcluding ? femur.articular_tree() : femur.tree()),
+        pn_(ptree_.nodes()),
+        fn_(ftree_.nodes()),
+        test_{pn_, fn_, pose_, radial_slack(pelvis, femur, pelvis_from_femur, request.use_radial_pruning), result_.stats},
+        exact_(request.mode == NarrowPhase::exact),
+        // Seed mode keeps the dissertation's sphere-only broad phase: its per-vertex verdicts
+        // come from the leaf pairs the spheres let through, so pruning more would change its
+        // answers. Exact mode only loses pairs farther apart than the threshold, which its narrow
+        // phase rejects anyway (separated_by_a_plane): the same contacts, fewer pairs.
+        slabs_(exact_ && request.use_slab_pruning),
+        need_crossings_(exact_ && (request.want_penetration_depth || request.want_distance)) {
+    result_.min_signed_distance_mm = kInf;
+  }
 
-  auto add_contact = [&](const Eigen::Vector3d& on_p, const Eigen::Vector3d& on_f, double sd, std::int32_t pt,
-                         std::int32_t ft) {
-    ++result.contact_count;
-    if (request.want_contacts && result.contacts.size() < request.max_contacts)
-      result.contacts.push_back({on_p, on_f, sd, pt, ft});
-  };
+  CollisionResult run() {
+    const bool stopped = descend();
+    if (!exact_) seed_verdicts();
+    result_.impinging = result_.touching || result_.penetrating;
+    finish(stopped);
+    return std::move(result_);
+  }
 
-  // The narrow phase of one leaf pair; returns true when the query may stop.
-  auto narrow = [&](std::uint32_t pt_u, std::uint32_t ft_u) {
-    ++result.stats.leaf_pairs;
+ private:
+  // The stages of the descent are forced inline: as lambdas of one function they were, and the
+  // query runs at the speed of its inner loops (bench_collision).
+  __attribute__((always_inline)) void add_contact(const Eigen::Vector3d& on_p, const Eigen::Vector3d& on_f, double sd, std::int32_t pt,
+                   std::int32_t ft) {
+    ++result_.contact_count;
+    if (request_.want_contacts && result_.contacts.size() < request_.max_contacts)
+      result_.contacts.push_back({on_p, on_f, sd, pt, ft});
+  }
+
+  /// The narrow phase of one leaf pair; true when the query may stop.
+  __attribute__((always_inline)) bool narrow(std::uint32_t pt_u, std::uint32_t ft_u) {
+    ++result_.stats.leaf_pairs;
     const auto pt = static_cast<std::size_t>(pt_u);
     const auto ft = static_cast<std::size_t>(ft_u);
+    const auto& pm = pelvis_.mesh();
+    const auto& fm = femur_.mesh();
     const Eigen::Vector3d& a0 = pm.corner(pt, 0);
     const Eigen::Vector3d& a1 = pm.corner(pt, 1);
     const Eigen::Vector3d& a2 = pm.corner(pt, 2);
-    const Eigen::Vector3d b0 = pose.apply(fm.corner(ft, 0));
-    const Eigen::Vector3d b1 = pose.apply(fm.corner(ft, 1));
-    const Eigen::Vector3d b2 = pose.apply(fm.corner(ft, 2));
-    bool hit = false;
-    if (exact) {
-      if (thr > 0 && separated_by_a_plane(a0, a1, a2, b0, b1, b2, thr)) return false;
-      const auto td = geometry::triangle_distance(a0, a1, a2, b0, b1, b2);
-      if (td.intersecting) {
-        result.penetrating = result.touching = true;
-        if (need_crossings) crossings.push_back({static_cast<std::int32_t>(pt), static_cast<std::int32_t>(ft)});
-        add_contact(td.on_first, td.on_second, 0.0, static_cast<std::int32_t>(pt), static_cast<std::int32_t>(ft));
-        result.min_signed_distance_mm = std::min(result.min_signed_distance_mm, 0.0);
-        hit = true;
-      } else if (td.distance < thr) {
-        result.touching = true;
-        add_contact(td.on_first, td.on_second, td.distance, static_cast<std::int32_t>(pt), static_cast<std::int32_t>(ft));
-        result.min_signed_distance_mm = std::min(result.min_signed_distance_mm, td.distance);
-        hit = true;
-      }
-    } else {
-      // Fig. 5-8: each pelvis vertex against the femur triangle by Voronoi regions. The
-      // verdict per vertex is taken after the descent, from its closest femur triangle among
-      // all it was tested against ("continuously updating the closest distance", §5.2).
-      const Eigen::Vector3d n = (b1 - b0).cross(b2 - b0);
-      const std::array<const Eigen::Vector3d*, 3> pv{&a0, &a1, &a2};
-      for (int k = 0; k < 3; ++k) {
-        const auto cp = geometry::closest_point_on_triangle(*pv[k], b0, b1, b2);
-        const double d = std::sqrt(cp.squared_distance);
-        seed_records.push_back({pm.triangles[pt][k], static_cast<std::int32_t>(pt), static_cast<std::int32_t>(ft), d,
-                                (*pv[k] - cp.point).dot(n) < 0, cp.feature == geometry::TriangleFeature::F, cp.point});
-        if (d < thr) hit = true;  // the vertex's closest distance is at most d: touching is certain
-      }
-    }
-    return hit && request.stop_at_first;
-  };
+    const Eigen::Vector3d b0 = pose_.apply(fm.corner(ft, 0));
+    const Eigen::Vector3d b1 = pose_.apply(fm.corner(ft, 1));
+    const Eigen::Vector3d b2 = pose_.apply(fm.corner(ft, 2));
+    const bool hit = exact_ ? narrow_exact(pt, ft, a0, a1, a2, b0, b1, b2) : narrow_seed(pt, ft, a0, a1, a2, b0, b1, b2);
+    return hit && request_.stop_at_first;
+  }
 
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> stack;
-  stack.reserve(256);
-  bool stopped = false;
-  if (kExcluding && art.both(0, 0)) {
-    ++result.stats.node_pairs_tested;
-    ++result.stats.articular_prunes;
-  } else if (test.may_touch(0, 0, thr)) {
-    stack.emplace_back(0u, 0u);
-  }
-  while (!stack.empty() && !stopped) {
-    const auto [p, f] = stack.back();
-    stack.pop_back();
-    const SphereNode& a = pn[p];
-    const SphereNode& b = fn[f];
-    if (a.is_leaf() && b.is_leaf()) {
-      stopped = narrow(a.first, b.first);
-      continue;
+  /// Triangle–triangle distance and intersection; true on a contact.
+  __attribute__((always_inline)) bool narrow_exact(std::size_t pt, std::size_t ft, const Eigen::Vector3d& a0, const Eigen::Vector3d& a1,
+                    const Eigen::Vector3d& a2, const Eigen::Vector3d& b0, const Eigen::Vector3d& b1,
+                    const Eigen::Vector3d& b2) {
+    if (thr_ > 0 && separated_by_a_plane(a0, a1, a2, b0, b1, b2, thr_)) return false;
+    const auto td = geometry::triangle_distance(a0, a1, a2, b0, b1, b2);
+    const auto p = static_cast<std::int32_t>(pt), f = static_cast<std::int32_t>(ft);
+    if (td.intersecting) {
+      result_.penetrating = result_.touching = true;
+      if (need_crossings_) crossings_.push_back({p, f});
+      add_contact(td.on_first, td.on_second, 0.0, p, f);
+      result_.min_signed_distance_mm = std::min(result_.min_signed_distance_mm, 0.0);
+      return true;
     }
-    // Children pushed in reverse so that they are visited in order (depth first, Fig. 5-6).
-    // The node that stays is transformed once for all the other's children; the slabs are
-    // read only for children whose spheres already overlap it.
-    if (descend_pelvis(a, b, request.descent)) {
-      const Eigen::Vector3d cf = pose.apply(b.centre_d());
-      std::optional<SlabSide> femur_side;
-      // Only a node that is itself entirely articular can be pruned against articular children.
-      [[maybe_unused]] const bool stays_articular = kExcluding && art.femur[f] != 0;
-      for (std::uint32_t c = a.first + a.count; c-- > a.first;) {
-        ++result.stats.node_pairs_tested;
-        if constexpr (kExcluding) {
-          if (stays_articular && art.pelvis[c] != 0) {
-            ++result.stats.articular_prunes;
-            continue;
-          }
-        }
-        const SphereNode& ac = pn[c];
-        if (test.radially_apart(ac, b, thr)) continue;
-        const double rs = double(ac.radius) + double(b.radius) + thr;
-        if ((ac.centre_d() - cf).squaredNorm() > rs * rs) continue;
-        if (slabs && !(ac.is_leaf() && b.is_leaf())) {
-          if (!femur_side) femur_side = slab_side(ftree, f, cf, &pose.R);
-          if (slabs_apart(slab_side(ptree, c, ac.centre_d(), nullptr), *femur_side, thr)) {
-            ++result.stats.slab_prunes;
-            continue;
-          }
-        }
-        stack.emplace_back(c, f);
+    if (td.distance < thr_) {
+      result_.touching = true;
+      add_contact(td.on_first, td.on_second, td.distance, p, f);
+      result_.min_signed_distance_mm = std::min(result_.min_signed_distance_mm, td.distance);
+      return true;
+    }
+    return false;
+  }
+
+  /// Fig. 5-8: each pelvis vertex against the femur triangle by Voronoi regions. The verdict per
+  /// vertex is taken after the descent, from its closest femur triangle among all it was tested
+  /// against ("continuously updating the closest distance", §5.2). True when touching is certain.
+  __attribute__((always_inline)) bool narrow_seed(std::size_t pt, std::size_t ft, const Eigen::Vector3d& a0, const Eigen::Vector3d& a1,
+                   const Eigen::Vector3d& a2, const Eigen::Vector3d& b0, const Eigen::Vector3d& b1,
+                   const Eigen::Vector3d& b2) {
+    const Eigen::Vector3d n = (b1 - b0).cross(b2 - b0);
+    const std::array<const Eigen::Vector3d*, 3> pv{&a0, &a1, &a2};
+    bool hit = false;
+    for (int k = 0; k < 3; ++k) {
+      const auto cp = geometry::closest_point_on_triangle(*pv[k], b0, b1, b2);
+      const double d = std::sqrt(cp.squared_distance);
+      seed_records_.push_back({pelvis_.mesh().triangles[pt][k], static_cast<std::int32_t>(pt),
+                               static_cast<std::int32_t>(ft), d, (*pv[k] - cp.point).dot(n) < 0,
+                               cp.feature == geometry::TriangleFeature::F, cp.point});
+      if (d < thr_) hit = true;  // the vertex's closest distance is at most d: touching is certain
+    }
+    return hit;
+  }
+
+  /// Depth-first descent of both hierarchies (Fig. 5-6); true when a contact stopped it.
+  bool descend() {
+    stack_.reserve(256);
+    if (kExcluding && art_.both(0, 0)) {
+      ++result_.stats.node_pairs_tested;
+      ++result_.stats.articular_prunes;
+    } else if (test_.may_touch(0, 0, thr_)) {
+      stack_.emplace_back(0u, 0u);
+    }
+    while (!stack_.empty()) {
+      const auto [p, f] = stack_.back();
+      stack_.pop_back();
+      const SphereNode& a = pn_[p];
+      const SphereNode& b = fn_[f];
+      if (a.is_leaf() && b.is_leaf()) {
+        if (narrow(a.first, b.first)) return true;
+        continue;
       }
-    } else {
-      const Eigen::Vector3d ca = a.centre_d();
-      std::optional<SlabSide> pelvis_side;
-      [[maybe_unused]] const bool stays_articular = kExcluding && art.pelvis[p] != 0;
-      for (std::uint32_t c = b.first + b.count; c-- > b.first;) {
-        ++result.stats.node_pairs_tested;
-        if constexpr (kExcluding) {
-          if (stays_articular && art.femur[c] != 0) {
-            ++result.stats.articular_prunes;
-            continue;
-          }
+      if (descend_pelvis(a, b, request_.descent)) push_pelvis_children(p, f);
+      else push_femur_children(p, f);
+    }
+    return false;
+  }
+
+  // Children pushed in reverse so that they are visited in order (depth first, Fig. 5-6). The
+  // node that stays is transformed once for all the other's children; the slabs are read only
+  // for children whose spheres already overlap it.
+  __attribute__((always_inline)) void push_pelvis_children(std::uint32_t p, std::uint32_t f) {
+    const double thr = thr_;  // in a register across the pushes (which may allocate)
+    const SphereNode& a = pn_[p];
+    const SphereNode& b = fn_[f];
+    const Eigen::Vector3d cf = pose_.apply(b.centre_d());
+    std::optional<SlabSide> femur_side;
+    // Only a node that is itself entirely articular can be pruned against articular children.
+    [[maybe_unused]] const bool stays_articular = kExcluding && art_.femur[f] != 0;
+    for (std::uint32_t c = a.first + a.count; c-- > a.first;) {
+      ++result_.stats.node_pairs_tested;
+      if constexpr (kExcluding) {
+        if (stays_articular && art_.pelvis[c] != 0) {
+          ++result_.stats.articular_prunes;
+          continue;
         }
-        const SphereNode& bc = fn[c];
-        if (test.radially_apart(a, bc, thr)) continue;
-        const Eigen::Vector3d cf = pose.apply(bc.centre_d());
-        const double rs = double(a.radius) + double(bc.radius) + thr;
-        if ((ca - cf).squaredNorm() > rs * rs) continue;
-        if (slabs && !(a.is_leaf() && bc.is_leaf())) {
-          if (!pelvis_side) pelvis_side = slab_side(ptree, p, ca, nullptr);
-          if (slabs_apart(*pelvis_side, slab_side(ftree, c, cf, &pose.R), thr)) {
-            ++result.stats.slab_prunes;
-            continue;
-          }
-        }
-        stack.emplace_back(p, c);
       }
+      const SphereNode& ac = pn_[c];
+      if (test_.radially_apart(ac, b, thr)) continue;
+      const double rs = double(ac.radius) + double(b.radius) + thr;
+      if ((ac.centre_d() - cf).squaredNorm() > rs * rs) continue;
+      if (slabs_ && !(ac.is_leaf() && b.is_leaf())) {
+        if (!femur_side) femur_side = slab_side(ftree_, f, cf, &pose_.R);
+        if (slabs_apart(slab_side(ptree_, c, ac.centre_d(), nullptr), *femur_side, thr)) {
+          ++result_.stats.slab_prunes;
+          continue;
+        }
+      }
+      stack_.emplace_back(c, f);
     }
   }
-  if (!exact) {
-    // Per pelvis vertex: its closest tested femur triangle decides (ties: lower triangle id).
-    std::sort(seed_records.begin(), seed_records.end(), [](const SeedRecord& x, const SeedRecord& y) {
+
+  __attribute__((always_inline)) void push_femur_children(std::uint32_t p, std::uint32_t f) {
+    const double thr = thr_;  // in a register across the pushes (which may allocate)
+    const SphereNode& a = pn_[p];
+    const SphereNode& b = fn_[f];
+    const Eigen::Vector3d ca = a.centre_d();
+    std::optional<SlabSide> pelvis_side;
+    [[maybe_unused]] const bool stays_articular = kExcluding && art_.pelvis[p] != 0;
+    for (std::uint32_t c = b.first + b.count; c-- > b.first;) {
+      ++result_.stats.node_pairs_tested;
+      if constexpr (kExcluding) {
+        if (stays_articular && art_.femur[c] != 0) {
+          ++result_.stats.articular_prunes;
+          continue;
+        }
+      }
+      const SphereNode& bc = fn_[c];
+      if (test_.radially_apart(a, bc, thr)) continue;
+      const Eigen::Vector3d cf = pose_.apply(bc.centre_d());
+      const double rs = double(a.radius) + double(bc.radius) + thr;
+      if ((ca - cf).squaredNorm() > rs * rs) continue;
+      if (slabs_ && !(a.is_leaf() && bc.is_leaf())) {
+        if (!pelvis_side) pelvis_side = slab_side(ptree_, p, ca, nullptr);
+        if (slabs_apart(*pelvis_side, slab_side(ftree_, c, cf, &pose_.R), thr)) {
+          ++result_.stats.slab_prunes;
+          continue;
+        }
+      }
+      stack_.emplace_back(p, c);
+    }
+  }
+
+  /// Seed mode: per pelvis vertex, its closest tested femur triangle decides (ties: lower
+  /// triangle id).
+  void seed_verdicts() {
+    const auto& pm = pelvis_.mesh();
+    std::sort(seed_records_.begin(), seed_records_.end(), [](const SeedRecord& x, const SeedRecord& y) {
       if (x.vertex != y.vertex) return x.vertex < y.vertex;
       if (x.distance != y.distance) return x.distance < y.distance;
       return x.femur_triangle < y.femur_triangle;
     });
-    for (std::size_t i = 0; i < seed_records.size(); ++i) {
-      if (i > 0 && seed_records[i].vertex == seed_records[i - 1].vertex) continue;
-      const SeedRecord& r = seed_records[i];
-      const bool touching = r.distance < thr;
+    for (std::size_t i = 0; i < seed_records_.size(); ++i) {
+      if (i > 0 && seed_records_[i].vertex == seed_records_[i - 1].vertex) continue;
+      const SeedRecord& r = seed_records_[i];
+      const bool touching = r.distance < thr_;
       // Fig. 5-8B: behind the femur triangle → penetrating. Beyond the threshold only when the
       // vertex projects onto the face itself (a reading behind an edge or corner far from the
       // surface is the artefact of a neighbouring triangle's plane).
       const bool penetrating = r.behind && (touching || r.face);
       if (!touching && !penetrating) continue;
       const double sd = r.behind ? -r.distance : r.distance;
-      result.touching |= touching;
+      result_.touching |= touching;
       if (penetrating) {
-        result.penetrating = true;
-        if (r.distance > result.penetration.depth_mm) {
-          result.penetration.depth_mm = r.distance;
-          result.penetration.point = pm.vertices[static_cast<std::size_t>(r.vertex)];
-          result.penetration.surface_point = r.on_femur;
-          result.penetration.vertex_of_pelvis = true;
-          result.penetration.vertex = r.vertex;
+        result_.penetrating = true;
+        if (r.distance > result_.penetration.depth_mm) {
+          result_.penetration.depth_mm = r.distance;
+          result_.penetration.point = pm.vertices[static_cast<std::size_t>(r.vertex)];
+          result_.penetration.surface_point = r.on_femur;
+          result_.penetration.vertex_of_pelvis = true;
+          result_.penetration.vertex = r.vertex;
         }
       }
       add_contact(pm.vertices[static_cast<std::size_t>(r.vertex)], r.on_femur, sd, r.pelvis_triangle, r.femur_triangle);
-      result.min_signed_distance_mm = std::min(result.min_signed_distance_mm, sd);
+      result_.min_signed_distance_mm = std::min(result_.min_signed_distance_mm, sd);
     }
   }
-  result.impinging = result.touching || result.penetrating;
 
-  if (exact && result.penetrating && (request.want_penetration_depth || request.want_distance) && !stopped) {
-    result.penetration = flood_penetration(pelvis, femur, pelvis_from_femur, crossings, request.exclude_articular_pairs);
-    result.min_signed_distance_mm = -result.penetration.depth_mm;
-  } else if (!exact && result.penetrating) {
-    result.min_signed_distance_mm = -result.penetration.depth_mm;
-  }
-  if (request.want_distance && !result.penetrating) {
+  /// The penetration depth (flood fill from the crossing pairs) and the distance, when asked.
+  void finish(bool stopped) {
+    CollisionResult& result = result_;
+    if (exact_ && result.penetrating && (request_.want_penetration_depth || request_.want_distance) && !stopped) {
+      result.penetration =
+          flood_penetration(pelvis_, femur_, pelvis_from_femur_, crossings_, request_.exclude_articular_pairs);
+      result.min_signed_distance_mm = -result.penetration.depth_mm;
+    } else if (!exact_ && result.penetrating) {
+      result.min_signed_distance_mm = -result.penetration.depth_mm;
+    }
+    if (!request_.want_distance || result.penetrating) return;
     DistanceRequest dr;
-    dr.use_radial_pruning = request.use_radial_pruning;
-    dr.exclude_articular_pairs = request.exclude_articular_pairs;
-    const auto d = distance(pelvis, femur, pelvis_from_femur, dr);
+    dr.use_radial_pruning = request_.use_radial_pruning;
+    dr.exclude_articular_pairs = request_.exclude_articular_pairs;
+    const auto d = distance(pelvis_, femur_, pelvis_from_femur_, dr);
     result.min_signed_distance_mm = d.distance_mm;
     result.stats.node_pairs_tested += d.stats.node_pairs_tested;
     result.stats.leaf_pairs += d.stats.leaf_pairs;
@@ -660,21 +713,40 @@ CollisionResult collide_impl(const Body& pelvis, const Body& femur, const Eigen:
     result.stats.slab_prunes += d.stats.slab_prunes;
     result.stats.articular_prunes += d.stats.articular_prunes;
   }
-  return result;
-}
+
+  const Body& pelvis_;
+  const Body& femur_;
+  const Eigen::Isometry3d& pelvis_from_femur_;
+  const CollisionRequest& request_;
+  const ArticularMask& art_;
+  const double thr_;
+  const Pose pose_;
+  const spatial::SphereTree& ptree_;
+  const spatial::SphereTree& ftree_;
+  const std::vector<SphereNode>& pn_;
+  const std::vector<SphereNode>& fn_;
+  CollisionResult result_;  // before test_, which holds a reference to its stats
+  PairTest test_;
+  const bool exact_;
+  const bool slabs_;
+  const bool need_crossings_;
+  std::vector<CrossingPair> crossings_;
+  std::vector<SeedRecord> seed_records_;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> stack_;
+};
 
 }  // namespace
 
 CollisionResult collide(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pelvis_from_femur,
                         const CollisionRequest& request) {
   const ArticularMask art = articular_mask(pelvis, femur, request.exclude_articular_pairs);
-  return art.active() ? collide_impl<true>(pelvis, femur, pelvis_from_femur, request, art)
-                      : collide_impl<false>(pelvis, femur, pelvis_from_femur, request, art);
+  return art.active() ? CollideQuery<true>(pelvis, femur, pelvis_from_femur, request, art).run()
+                      : CollideQuery<false>(pelvis, femur, pelvis_from_femur, request, art).run();
 }
 
 namespace {
 
-/// distance(), compiled twice like collide_impl.
+/// distance(), compiled twice like CollideQuery.
 template <bool kExcluding>
 __attribute__((flatten)) DistanceResult distance_impl(const Body& pelvis, const Body& femur, const Eigen::Isometry3d& pelvis_from_femur,
                              const DistanceRequest& request, const ArticularMask& art) {
