@@ -179,10 +179,12 @@ TEST(ResectionMetrics, OffsetRatioOfTheHealthyPhantomExceedsTheCamsWhereTheCamIs
   // the far side (8:30 ± 1 h) the two femurs are the same shape.
   for (const auto& hc : h.clocks) {
     const auto& cc = c.clocks[static_cast<std::size_t>(hc.clock_h * 2)];
-    if (hc.clock_h >= cam.parameters.cam_clock_h && hc.clock_h <= cam.parameters.cam_clock_h + 1.0)
+    if (hc.clock_h >= cam.parameters.cam_clock_h && hc.clock_h <= cam.parameters.cam_clock_h + 1.0) {
       EXPECT_GT(hc.offset_ratio.before, cc.offset_ratio.before + 0.02) << hc.clock_h;
-    if (metrics_clock_gap_h(hc.clock_h, cam.parameters.cam_clock_h + 6.0) <= 1.0)
+    }
+    if (metrics_clock_gap_h(hc.clock_h, cam.parameters.cam_clock_h + 6.0) <= 1.0) {
       EXPECT_NEAR(hc.offset_ratio.before, cc.offset_ratio.before, 0.02) << hc.clock_h;
+    }
   }
   // Eijer et al. 2001: normal hips about 0.21 (≥ 0.15), impinging ones 0.13.
   EXPECT_GT(h.anterior.offset_ratio.before, 0.15);
@@ -239,8 +241,8 @@ TEST(ResectionMetrics, ABallCarvedAtTheJunctionAt130ChangesWhatItCrossesByTheExp
       EXPECT_TRUE(c.alpha_unchanged) << c.clock_h;
       EXPECT_EQ(c.alpha_deg.before, c.alpha_deg.after) << c.clock_h;
     }
-    if (c.alpha_unchanged) EXPECT_NEAR(c.alpha_deg.before, c.alpha_deg.after, 1e-9) << c.clock_h;
-    if (c.offset_unchanged) EXPECT_NEAR(c.offset_mm.before, c.offset_mm.after, 1e-4) << c.clock_h;
+    if (c.alpha_unchanged) { EXPECT_NEAR(c.alpha_deg.before, c.alpha_deg.after, 1e-9) << c.clock_h; }
+    if (c.offset_unchanged) { EXPECT_NEAR(c.offset_mm.before, c.offset_mm.after, 1e-4) << c.clock_h; }
     EXPECT_LE(c.alpha_deg.after, c.alpha_deg.before + 1e-9) << c.clock_h;  // removing bone cannot raise alpha
   }
 
@@ -273,7 +275,7 @@ TEST(ResectionMetrics, ABallCarvedAtTheJunctionAt130ChangesWhatItCrossesByTheExp
   EXPECT_TRUE(in_a_ball(m.max_depth_at_mm, 0.05));
   EXPECT_NEAR(depth_truth, penetration, 0.5);  // a nearly flat surface under the ball
   for (std::size_t v = 0; v < after.vertices.size(); ++v)
-    if (!in_a_ball(after.vertices[v], 0.01)) ASSERT_EQ(m.depth_mm[v], 0.0f) << v;
+    if (!in_a_ball(after.vertices[v], 0.01)) { ASSERT_EQ(m.depth_mm[v], 0.0f) << v; }
 
   // Sections through the ball: before and after as on the implicit solids, so the loss is the
   // ball's share of each plane.
@@ -305,8 +307,8 @@ TEST(ResectionMetrics, ABallCarvedAtTheJunctionAt130ChangesWhatItCrossesByTheExp
   }
   // Planes the ball does not reach are said unchanged, and are.
   for (const auto& p : m.sections) {
-    if (std::abs(axial(balls[0]) - p.distance_mm) > rb + 1.0 && std::abs(axial(balls[1]) - p.distance_mm) > rb + 1.0) EXPECT_TRUE(p.unchanged) << p.distance_mm;
-    if (p.unchanged) EXPECT_NEAR(p.area_mm2.before, p.area_mm2.after, 1e-6) << p.distance_mm;
+    if (std::abs(axial(balls[0]) - p.distance_mm) > rb + 1.0 && std::abs(axial(balls[1]) - p.distance_mm) > rb + 1.0) { EXPECT_TRUE(p.unchanged) << p.distance_mm; }
+    if (p.unchanged) { EXPECT_NEAR(p.area_mm2.before, p.area_mm2.after, 1e-6) << p.distance_mm; }
   }
 }
 

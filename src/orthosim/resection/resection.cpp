@@ -369,9 +369,15 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
   plan.options = options;
   const anatomy::HipFrames& frames = hip.frames;
   const mesh::TriangleMesh& femur = *hip.femur;
-  std::optional<double> alpha_target;
-  for (const auto& t : targets)
-    if (t.sphericity()) alpha_target = alpha_target ? std::min(*alpha_target, t.angle_deg) : t.angle_deg;
+  // The sphericity goal: the smallest alpha asked for (a plain flag and value: GCC 12 warns
+  // spuriously about an optional<double> read through fmt below).
+  bool alpha_target = false;
+  double alpha_deg = 0;
+  for (const auto& t : targets) {
+    if (!t.sphericity()) continue;
+    alpha_deg = alpha_target ? std::min(alpha_deg, t.angle_deg) : t.angle_deg;
+    alpha_target = true;
+  }
 
   // Before: the current ROM of every motion involved.
   auto t0 = Clock::now();
@@ -391,7 +397,7 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
     plan.messages.push_back("no resection planned: a target is not reachable within the limits (plan up to them with "
                             "--within-limits)");
     for (auto& s : plan.sweeps) s.needs_resection = false;
-    alpha_target.reset();
+    alpha_target = false;
   }
 
   plan.neck = estimate_neck_axis(femur, frames.head_centre_mm, before->model.head_radius_mm, hip.source);
@@ -465,7 +471,6 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
   if (field && (options.limits.clock_range_deg || options.limits.max_depth_mm < 30)) cap_field(*field, limits);
   std::optional<SphericityGoal> goal;
   if (alpha_target) {
-    const double alpha_deg = alpha_target.value_or(0.0);
     report_progress(options, fmt::format("resect: sphericity goal alpha {:.1f}°", alpha_deg));
     goal = make_sphericity_goal(*alpha_before, alpha_deg, options.limits.clock_range_deg);
     SphericityOutcome so;
