@@ -143,9 +143,11 @@ std::size_t fill_boundary_loops(mesh::TriangleMesh& m, std::vector<double>* peri
     while (true) {
       const auto seen = position.find(at);
       if (seen != position.end()) {
-        std::vector<std::int32_t> sub(loop.begin() + static_cast<std::ptrdiff_t>(seen->second), loop.end());
+        // Copied before the erase below, which removes `at` (the first of the sub-loop) too.
+        const std::size_t first = seen->second;
+        std::vector<std::int32_t> sub(loop.begin() + static_cast<std::ptrdiff_t>(first), loop.end());
         for (auto v : sub) position.erase(v);
-        loop.resize(seen->second);
+        loop.resize(first);
         fill(sub);
         if (at == start[0] && loop.empty()) break;
       }
