@@ -516,11 +516,7 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
   limits.field = field ? &*field : nullptr;
   if (!plan.regions.empty()) {
     report_progress(options, "resect: carving the femur");
-    if (seed && seed->femur_resected && !goal) {
-      plan.femur_resected = *seed->femur_resected;
-    } else {
-      plan.femur_resected = carve(femur, capped_union(solids, limits), near_field(*field), options.carve, &plan.carve);
-    }
+    plan.femur_resected = carve(femur, capped_union(solids, limits), near_field(*field), options.carve, &plan.carve);
   } else {
     plan.femur_resected = femur;
   }

@@ -89,8 +89,6 @@ struct SeedResection {
   std::vector<std::size_t> poses;     ///< increments per sweep
   std::optional<SweptField> field;    ///< S = max(solid, F); unset when no bone is in contact
   SolidField solid;                   ///< the dilated closed surface (unset with `field`)
-  /// Always unset: the planner carves the femur with `solid` (kept for its interface).
-  std::optional<mesh::TriangleMesh> femur_resected;
 };
 
 /// §5.2 end, Figs. 5-14 to 5-17, as described at the top of this file. InputError for bad
