@@ -468,7 +468,7 @@ ResectionPlan plan_resection(const HipModel& hip, const std::vector<Target>& tar
     if (seed->solid) solids.push_back(seed->solid);
     plan.seed = seed->details;
   }
-  if (field && (options.limits.clock_range_deg || options.limits.max_depth_mm < 30)) cap_field(*field, limits);
+  if (field) cap_field(*field, limits);  // the depth limit always applies (validate() bounds it)
   std::optional<SphericityGoal> goal;
   if (alpha_target) {
     report_progress(options, fmt::format("resect: sphericity goal alpha {:.1f}°", alpha_deg));
